@@ -167,7 +167,8 @@ def measurable(
     Each scatterer is weighted by the power it returns with the beam pointed at it in azimuth
     (RCS x elevation gain^2 / R^4 with the boresight on it); azimuths are taken from the
     rotor axis.
-    Azimuths are averaged as unit vectors, in degrees in [0, 360).
+    Azimuths are averaged as unit vectors, in degrees in [-180, 180): a target just right of
+    the 0-degree edge is at -0.1 deg, not 359.9 deg, so errors against it stay small.
     """
     azimuth = jnp.arctan2(scat.pos[:, 1], scat.pos[:, 0])
     ant = geometry.antenna_position(cfg, azimuth)
@@ -178,4 +179,4 @@ def measurable(
     r = jnp.zeros(n).at[scat.target].add(w * slant) / wsum
     cx = jnp.zeros(n).at[scat.target].add(w * jnp.cos(azimuth))
     cy = jnp.zeros(n).at[scat.target].add(w * jnp.sin(azimuth))
-    return r, jnp.rad2deg(jnp.arctan2(cy, cx)) % 360.0
+    return r, (jnp.rad2deg(jnp.arctan2(cy, cx)) + 180.0) % 360.0 - 180.0

@@ -100,3 +100,14 @@ def test_overrides_and_truth_round_trip(tmp_path):
     # the gimbal (0.13 m forward, heading 0) pulls the power-weighted azimuth by about 0.1 deg
     gimbal_pull = np.degrees(0.13 * 0.1 * np.sin(np.radians(80.0)) / 8.0)
     assert t.measurable_angle_deg[1] == pytest.approx(80.0 - gimbal_pull, abs=0.02)
+
+
+def test_measurable_angle_of_an_edge_target_stays_near_zero(tmp_path):
+    # a car at 0 deg heading across the sweep has scatterers either side of the edge: its
+    # power-weighted azimuth must come out near 0, not near 360, or its error reads as 360 deg
+    scene = _scene(
+        '[[target]]\nkind = "car"\nrange_m = 15\nangle_deg = 0\nheading_deg = 90\n', tmp_path
+    )
+    t = truth(scene)
+    assert -180.0 <= t.measurable_angle_deg[0] < 180.0
+    assert abs(t.measurable_angle_deg[0]) < 1.0

@@ -73,6 +73,37 @@ def person_contrasts(ds) -> list[float]:
     return [contrast_db(ds.range_m.values, ds.angle_deg.values, v, r, a) for r, a in PERSONS]
 
 
+def range_correlation(
+    rng: np.ndarray, ang: np.ndarray, values: np.ndarray, *, range_band, angle_band
+) -> dict[str, float]:
+    """How far along range the floor stays correlated: the system's range response, measured.
+
+    Over the cells in ``range_band`` (m) x ``angle_band`` (deg), each angle row minus its mean,
+    the normalised autocorrelation along range; returns the lags (m) where it first falls
+    below 0.5 (``half_m``) and below 0 (``zero_m``). White noise on bins of width d gives
+    ``zero_m`` = d; a range response smeared over w bins gives about w x d. On the real
+    AWR1843 figure this is the evidence that its range response is wider than Table 1's bin.
+    """
+    rows = (ang >= angle_band[0]) & (ang <= angle_band[1])
+    cols = (rng >= range_band[0]) & (rng <= range_band[1])
+    v = np.asarray(values, dtype=np.float64)[np.ix_(rows, cols)]
+    v = np.where(np.isfinite(v), v, np.nanmean(v))
+    x = v - v.mean(axis=1, keepdims=True)
+    n = x.shape[1]
+    ac = np.array([np.mean(x[:, : n - k] * x[:, k:]) for k in range(n // 2)])
+    ac = ac / ac[0]
+    step = float(np.mean(np.diff(rng[cols])))
+
+    def first_below(level: float) -> float:
+        k = int(np.argmax(ac < level))
+        if ac[k] >= level:
+            return float("nan")
+        # linear interpolation between lag k-1 and k
+        return step * ((k - 1) + (ac[k - 1] - level) / (ac[k - 1] - ac[k]))
+
+    return {"half_m": first_below(0.5), "zero_m": first_below(0.0), "pixel_m": step}
+
+
 def floor_profile(ds) -> list[float]:
     """Median over angle, then over each range band, of the map (dB)."""
     v = np.where(np.isfinite(ds.intensity.values[0]), ds.intensity.values[0], np.nan)

@@ -102,6 +102,56 @@ def estimate(ds, *, method: str, source: str, workdir: Path) -> pd.DataFrame:
     )
 
 
+def score_case(
+    case: str,
+    index: int,
+    seed: int,
+    method: str,
+    source: str,
+    text_car: bool,
+    frames: int | None,
+) -> tuple[list[dict], dict]:
+    """Simulate, estimate and match one case: its targets.csv rows and its cases.csv row.
+
+    A top-level function of plain arguments, so worker processes can run it.
+    """
+    scene = case_scene(case, text_car=text_car, frames=frames)
+    key = jax.random.fold_in(jax.random.key(seed), index)
+    ds = simulate_case(scene, key)
+    with tempfile.TemporaryDirectory() as tmp:
+        det = estimate(ds, method=method, source=source, workdir=Path(tmp))
+    t = truth(scene)
+    truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
+    est_xy = det[["range_m", "angle_deg"]].to_numpy(dtype=float).reshape(-1, 2)
+    pairs, miss, false = metrics.match(truth_xy, est_xy, gate_m=GATE_M, gate_deg=GATE_DEG)
+    est_of = dict(pairs)
+    rows = []
+    for i in range(len(t.names)):
+        j = est_of.get(i)
+        rows.append(
+            {
+                "case": case,
+                "target": t.names[i],
+                "true_range_m": t.range_m[i],
+                "true_angle_deg": t.angle_deg[i],
+                "true_measurable_range_m": round(float(t.measurable_range_m[i]), 4),
+                "true_measurable_angle_deg": round(float(t.measurable_angle_deg[i]), 4),
+                "est_range_m": None if j is None else round(float(est_xy[j, 0]), 4),
+                "est_angle_deg": None if j is None else round(float(est_xy[j, 1]), 4),
+                "matched": j is not None,
+            }
+        )
+    summary = {
+        "case": case,
+        "targets": len(t.names),
+        "detections": len(est_xy),
+        "missed": len(miss),
+        "false_alarms": len(false),
+        "gospa": metrics.gospa(truth_xy, est_xy)["total"],
+    }
+    return rows, summary
+
+
 def run(
     out: str | Path,
     *,
@@ -112,6 +162,7 @@ def run(
     text_car: bool = False,
     frames: int | None = None,
     progress: bool = True,
+    workers: int = 1,
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary."""
     if method not in ("morph", "cfar"):
@@ -123,48 +174,39 @@ def run(
     for c in chosen:
         if c not in all_cases:
             raise ValueError(f"unknown Table 2 case {c!r}: expected one of {', '.join(all_cases)}")
+    if workers < 1:
+        raise ValueError(f"workers is {workers}, expected an integer >= 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (case, all_cases.index(case), seed, method, source, text_car, frames) for case in chosen
+    ]
+    rows, per_case = [], []
     from tqdm import tqdm
 
-    rows, per_case = [], []
-    base_key = jax.random.key(seed)
-    with tempfile.TemporaryDirectory() as tmp:
-        for case in tqdm(chosen, desc="table3", unit="case", disable=not progress):
-            scene = case_scene(case, text_car=text_car, frames=frames)
-            key = jax.random.fold_in(base_key, all_cases.index(case))
-            ds = simulate_case(scene, key)
-            det = estimate(ds, method=method, source=source, workdir=Path(tmp))
-            t = truth(scene)
-            truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
-            est_xy = det[["range_m", "angle_deg"]].to_numpy(dtype=float).reshape(-1, 2)
-            pairs, miss, false = metrics.match(truth_xy, est_xy, gate_m=GATE_M, gate_deg=GATE_DEG)
-            est_of = dict(pairs)
-            for i in range(len(t.names)):
-                j = est_of.get(i)
-                rows.append(
-                    {
-                        "case": case,
-                        "target": t.names[i],
-                        "true_range_m": t.range_m[i],
-                        "true_angle_deg": t.angle_deg[i],
-                        "true_measurable_range_m": round(float(t.measurable_range_m[i]), 4),
-                        "true_measurable_angle_deg": round(float(t.measurable_angle_deg[i]), 4),
-                        "est_range_m": None if j is None else round(float(est_xy[j, 0]), 4),
-                        "est_angle_deg": None if j is None else round(float(est_xy[j, 1]), 4),
-                        "matched": j is not None,
-                    }
-                )
-            per_case.append(
-                {
-                    "case": case,
-                    "targets": len(t.names),
-                    "detections": len(est_xy),
-                    "missed": len(miss),
-                    "false_alarms": len(false),
-                    "gospa": metrics.gospa(truth_xy, est_xy)["total"],
-                }
-            )
+    bar = tqdm(total=len(jobs), desc="table3", unit="case", disable=not progress)
+    if workers == 1:
+        results = []
+        for job in jobs:
+            results.append(score_case(*job))
+            bar.update()
+    else:
+        # one process per worker: XLA runs a sweep's FFTs and element-wise passes largely on one
+        # core, so cases in parallel use the machine better; each case's key depends only on
+        # the seed and its index in Table 2, so the table is the same for any worker count
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(score_case, *job) for job in jobs]
+            for f in futures:
+                f.add_done_callback(lambda _: bar.update())
+            results = [f.result() for f in futures]
+    bar.close()
+    for case_rows, case_summary in results:
+        rows.extend(case_rows)
+        per_case.append(case_summary)
     return write_outputs(
         out,
         pd.DataFrame(rows),

@@ -98,8 +98,28 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="add Section 3's car at 0 deg, 19 m to case a (not in Table 2)",
     )
+    t.add_argument(
+        "--workers",
+        type=_positive,
+        default=default_workers(),
+        help="cases simulated in parallel processes (default: CPU cores, at most 8; "
+        "the table does not depend on it)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
+
+
+def default_workers() -> int:
+    """One worker per CPU core, at most 8 (each holds about 1 GB while it simulates a sweep)."""
+    return max(
+        1,
+        min(
+            8,
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else (os.cpu_count() or 1),
+        ),
+    )
 
 
 def _estimate(args: argparse.Namespace) -> int:
@@ -130,6 +150,7 @@ def _table3(args: argparse.Namespace) -> int:
         text_car=args.text_car,
         frames=args.frames,
         progress=not args.quiet,
+        workers=args.workers,
     )
     return 0
 

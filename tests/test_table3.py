@@ -57,13 +57,20 @@ def test_two_cases_end_to_end(tmp_path, method):
     assert summary["matched"] + int((~df["matched"]).sum()) == 8
 
 
-def test_same_seed_same_table(tmp_path):
-    a = run(tmp_path / "a", method="cfar", source="map", cases=["aa"], frames=100, progress=False)
-    b = run(tmp_path / "b", method="cfar", source="map", cases=["aa"], frames=100, progress=False)
+def test_same_seed_same_table_for_any_worker_count(tmp_path):
+    opts = dict(method="cfar", source="map", cases=["aa", "e"], frames=100, progress=False)
+    a = run(tmp_path / "a", **opts)
+    b = run(tmp_path / "b", workers=2, **opts)
     assert a["table3"] == b["table3"]
-    assert (tmp_path / "a" / "targets.csv").read_text() == (
-        tmp_path / "b" / "targets.csv"
-    ).read_text()
+    for name in ("targets.csv", "cases.csv"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    run(tmp_path / "c", seed=1, **opts)
+    assert (tmp_path / "c" / "cases.csv").read_text() != (tmp_path / "a" / "cases.csv").read_text()
+
+
+def test_bad_worker_count(tmp_path):
+    with pytest.raises(ValueError, match="workers is 0"):
+        run(tmp_path, cases=["aa"], workers=0, progress=False)
 
 
 def test_estimate_cli_errors(tmp_path, capsys):

@@ -1,0 +1,291 @@
+"""The expected range-angle map: what a sweep's map averages to, without drawing any noise.
+
+The fit and the posterior (:mod:`estimators.fit`, :mod:`estimators.posterior`) compare this model
+with a measured map. It is built on the simulator's own physics: targets become
+:class:`rotsim.echoes.Scatterers`, :func:`rotsim.echoes.echoes` gives each one's delay and
+amplitude (radar equation, beam, rotor arm) at the middle of every frame, the IF chain's
+high-pass response is :func:`rotsim.config.if_response`, and the floor is
+:func:`rotsim.signal.noise_floor`. What the model adds is closed-form statistics:
+
+- each scatterer is a tone whose range FFT is the window's transform at its beat frequency,
+  written as shifted Dirichlet kernels (exact for the cosine-sum windows numpy defines);
+- scatterers add in power (their phases change from frame to frame as the arm turns, and an
+  extended target is a grid of them over its extent);
+- per chirp the bin holds signal plus complex Gaussian noise of power ``sigma^2``, so
+  ``magnitude`` and ``reference`` maps average the **Rice mean** of ``|s + n|`` over chirps, and
+  ``calibrated`` maps the mean power ``|s|^2 + sigma^2``; the variance of the chirp mean comes
+  with it (the fit weights its residuals by it);
+- ``reference`` divides by the per-chirp maximum, which the Tx-to-Rx leakage sets: the model
+  uses the leakage tone's own peak.
+
+Static ground clutter and bright returns are random draws of the simulator; the model has none.
+A fit accounts for them with its free floor and model-mismatch variance.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import i0e, i1e
+from jaxtyping import Array, Float
+
+from rotsim import config as cfgmod
+from rotsim import echoes as echomod
+from rotsim import maps
+from rotsim.config import RadarConfig
+from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.echoes import Scatterers
+from rotsim.signal import Radar, noise_floor
+
+# numpy's symmetric windows as cosine sums: w[n] = sum_m c_m cos(2 pi m n / (N - 1))
+WINDOW_COEFS = {
+    "rect": (1.0,),
+    "hann": (0.5, -0.5),
+    "hamming": (0.54, -0.46),
+    "blackman": (0.42, -0.5, 0.08),
+}
+
+
+def _vec(x) -> Array:
+    return jnp.atleast_1d(jnp.asarray(x, dtype=float))
+
+
+class MapTargets(eqx.Module):
+    """Targets as the map sees them, one entry per target.
+
+    ``range_m``: slant range from the antenna phase centre with the boresight on the target;
+    ``angle_deg``: azimuth from the rotor axis; ``rcs_dbsm``: radar cross-section (sets the
+    amplitude through the radar equation); ``range_extent_m`` and ``angle_extent_deg``: the
+    full widths of a uniform spread of incoherent scatterers (0 for a point).
+    """
+
+    range_m: Float[Array, " targets"] = eqx.field(converter=_vec)
+    angle_deg: Float[Array, " targets"] = eqx.field(converter=_vec)
+    rcs_dbsm: Float[Array, " targets"] = eqx.field(converter=_vec)
+    range_extent_m: Float[Array, " targets"] = eqx.field(converter=_vec, default=0.0)
+    angle_extent_deg: Float[Array, " targets"] = eqx.field(converter=_vec, default=0.0)
+
+    def __check_init__(self) -> None:
+        n = self.range_m.shape
+        for name in ("angle_deg", "rcs_dbsm", "range_extent_m", "angle_extent_deg"):
+            shape = getattr(self, name).shape
+            if shape not in (n, (1,)):
+                raise ValueError(f"MapTargets.{name} has shape {shape}; expected {n} like range_m")
+
+    @property
+    def count(self) -> int:
+        return self.range_m.shape[0]
+
+
+def _broadcast(t: MapTargets) -> tuple[Array, ...]:
+    n = t.count
+    return tuple(
+        jnp.broadcast_to(x, (n,))
+        for x in (t.range_m, t.angle_deg, t.rcs_dbsm, t.range_extent_m, t.angle_extent_deg)
+    )
+
+
+def scatterers(cfg: RadarConfig, targets: MapTargets, quad: int = 1) -> Scatterers:
+    """Each target as ``quad x quad`` point scatterers at antenna height over its extent.
+
+    The grid is the midpoint rule for a uniform spread: offsets ``((i + 1/2) / quad - 1/2)``
+    times the extent in slant range and in azimuth, each with ``1/quad^2`` of the RCS.
+    """
+    r, a, rcs_db, er, ea = _broadcast(targets)
+    u = (jnp.arange(quad) + 0.5) / quad - 0.5
+    du, dv = jnp.meshgrid(u, u, indexing="ij")
+    du, dv = du.ravel(), dv.ravel()
+    rr = (r[:, None] + er[:, None] * du[None, :]).ravel()
+    az = jnp.deg2rad(a[:, None] + ea[:, None] * dv[None, :]).ravel()
+    ground = rr + cfg.arm_m  # the arm points at the scatterer when the boresight does
+    pos = jnp.stack(
+        [ground * jnp.cos(az), ground * jnp.sin(az), jnp.broadcast_to(cfg.height_m, az.shape)],
+        axis=-1,
+    )
+    k = pos.shape[0]
+    rcs = jnp.repeat(10.0 ** (rcs_db / 10.0) / quad**2, quad * quad)
+    zero = jnp.zeros(k)
+    return Scatterers(
+        pos=pos,
+        vel=jnp.zeros((k, 3)),
+        rcs_m2=rcs,
+        spec_m2=zero,
+        normal_rad=zero,
+        lobe=zero,
+        target=jnp.repeat(jnp.arange(targets.count), quad * quad),
+        swerling=jnp.zeros(targets.count, dtype=jnp.int32),
+    )
+
+
+def dirichlet(x: Array, n: int) -> Array:
+    """``sum_{m<n} exp(2 pi i x m / n)``: the rectangular window's transform, period n in x."""
+    xr = x - n * jnp.round(x / n)  # the kernel is n-periodic; |xr| <= n/2 keeps sinc(xr/n) > 0
+    ratio = n * jnp.sinc(xr) / jnp.sinc(xr / n)
+    return ratio * jnp.exp(1j * jnp.pi * xr * (n - 1) / n)
+
+
+def window_transform(name: str, n: int, nu: Array) -> Array:
+    """``sum_m w[m] exp(2 pi i nu m / n)`` for numpy's symmetric window ``name`` of length n.
+
+    A tone at ``nu`` bins gives ``window_transform(nu - k)`` in FFT bin k.
+    """
+    if name not in WINDOW_COEFS:
+        raise ValueError(f"window is {name!r}, expected one of {tuple(WINDOW_COEFS)}")
+    coefs = WINDOW_COEFS[name]
+    out = coefs[0] * dirichlet(nu, n)
+    shift = n / (n - 1) if n > 1 else 0.0
+    for m, c in enumerate(coefs[1:], start=1):
+        out = out + 0.5 * c * (dirichlet(nu + m * shift, n) + dirichlet(nu - m * shift, n))
+    return out
+
+
+def rice_mean(nu2: Array, sigma2: Array) -> Array:
+    """``E|s + n|`` for ``|s|^2 = nu2`` and complex Gaussian n with ``E|n|^2 = sigma2``.
+
+    ``sigma sqrt(pi)/2 L_{1/2}(-nu2/sigma2)``, the Laguerre function written with the scaled
+    Bessel functions so it stays finite for strong signals (it tends to ``sqrt(nu2)``).
+    """
+    a = 0.5 * nu2 / sigma2
+    return 0.5 * jnp.sqrt(jnp.pi * sigma2) * ((1.0 + 2.0 * a) * i0e(a) + 2.0 * a * i1e(a))
+
+
+class ExpectedMap(eqx.Module):
+    """Expected map and the variance of the measured map about it, both (frames, bins).
+
+    ``variance`` is that of one receiver's map value (the mean over the frame's chirps).
+    """
+
+    mean: Float[Array, "frames bins"]
+    variance: Float[Array, "frames bins"]
+
+
+def _frame_times(cfg: RadarConfig) -> Array:
+    return jnp.arange(cfg.frames) * cfg.frame_period_s + 0.5 * (cfg.chirps - 1) * (
+        cfgmod.chirp_period(cfg)
+    )
+
+
+def window_gain2(name: str, n: int, nu: Array) -> Array:
+    """``|window_transform(name, n, nu)|^2``; for the rectangular window without complex maths."""
+    if name == "rect":
+        # sin^2(pi nu) / sin^2(pi nu / n); within 1e-3 bin of a peak (where both vanish) its
+        # Taylor series n^2 (1 - (pi^2/3)(1 - 1/n^2) x^2), whose next term is 2e-12 there (a
+        # wider switch would make a step that finite differences and the fit feel)
+        xr = nu - n * jnp.round(nu / n)
+        den = jnp.sin(jnp.pi * xr / n)
+        near = jnp.abs(xr) < 1e-3
+        ratio = jnp.sin(jnp.pi * xr) ** 2 / jnp.where(near, 1.0, den * den)
+        taylor = n * n * (1.0 - (jnp.pi**2 / 3.0) * (1.0 - 1.0 / n**2) * xr * xr)
+        return jnp.where(near, taylor, ratio)
+    w = window_transform(name, n, nu)
+    return w.real**2 + w.imag**2
+
+
+def tone_power(
+    cfg: RadarConfig,
+    amplitude: Float[Array, "frames k"],
+    delay_s: Float[Array, "frames k"],
+    window_name: str,
+    bins: Array | None = None,
+) -> Float[Array, "frames bins"]:
+    """Power in FFT bins ``bins`` (default all) of the scatterers' beat tones, added in power."""
+    f_beat = cfg.slope_hz_per_s * delay_s
+    h = cfgmod.if_response(cfg, f_beat)
+    a2 = amplitude**2 * (h.real**2 + h.imag**2)
+    nu = f_beat * cfg.samples / cfg.sample_rate_hz
+    k = jnp.arange(cfg.samples) if bins is None else bins
+    g2 = window_gain2(window_name, cfg.samples, nu[..., None] - k)
+    return jnp.sum(a2[..., None] * g2, axis=-2)
+
+
+def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
+    """Power of the Tx-to-Rx leakage tone in every FFT bin (the simulator's leakage)."""
+    cfg = radar.config
+    amp = jnp.sqrt(1e-3 * 10.0 ** (radar.leakage.power_dbm / 10.0))
+    amp = amp * echomod.volts_per_root_watt(cfg) * echomod.counts_per_volt(cfg)
+    tau = 2.0 * radar.leakage.range_m / SPEED_OF_LIGHT
+    return tone_power(cfg, amp[None, None], tau[None, None], window_name)[0]
+
+
+def leakage_peak(radar: Radar) -> Array:
+    """Largest |FFT| of the leakage tone over the bins: the authors' per-chirp maximum."""
+    return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))
+
+
+def expected_map(
+    radar: Radar,
+    targets: MapTargets,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    floor_scale: Array | float = 1.0,
+    quad: int = 1,
+) -> ExpectedMap:
+    """The expected map of ``targets`` seen by ``radar`` in ``mode``, with its variance.
+
+    Parameters
+    ----------
+    radar : Radar
+        Configuration, beam, leakage and noise (the floor per bin is
+        :func:`rotsim.signal.noise_floor`, multiplied by ``floor_scale``).
+    targets : MapTargets
+        Range, angle, RCS and extents of every target.
+    mode : {'reference', 'magnitude', 'calibrated'}
+        As :func:`rotsim.maps.range_angle_map`; the bins and axes are the same (reference and
+        magnitude: index i holds true bin i + 1, 138 bins kept, the first 24 zeroed).
+    window_name : str
+        Window of ``calibrated`` mode (the other modes use none, as the authors did).
+    floor_scale : float or array
+        Multiplies the noise floor's power (a free parameter of the fit).
+    quad : int
+        Scatterers per target along each of range and angle (1 for points; 3 or more when
+        the extents are not zero).
+
+    Returns
+    -------
+    ExpectedMap
+        ``mean`` and ``variance``, shape (frames, bins) in the mode's units (not dB).
+
+    Examples
+    --------
+    >>> from rotsim.config import RadarConfig
+    >>> from rotsim.signal import Radar
+    >>> radar = Radar(config=RadarConfig(frames=40, fov_deg=20.0))
+    >>> m = expected_map(radar, MapTargets(range_m=10.0, angle_deg=10.0, rcs_dbsm=0.0))
+    >>> m.mean.shape
+    (40, 138)
+    """
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    keep = min(maps.REFERENCE_KEEP, cfg.samples)
+    # the bins the mode's map holds: reference and magnitude keep true bins 1 .. keep
+    bins = jnp.arange(cfg.samples) if mode == "calibrated" else (jnp.arange(keep) + 1) % cfg.samples
+    scat = scatterers(cfg, targets, quad)
+    e = echomod.echoes(cfg, radar.beam, scat, _frame_times(cfg))
+    signal = tone_power(cfg, e.amplitude, e.delay_s, win, bins)  # (frames, bins)
+    signal = signal + leakage_power(radar, win)[bins][None, :]  # its sidelobes reach every bin
+    wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
+    sigma2 = floor_scale * wsum2 * noise_floor(radar)[bins]  # E|FFT(noise)|^2 per bin
+    chirps = cfg.chirps
+    if mode == "calibrated":
+        norm = float(np.sum(maps.window(win, cfg.samples))) ** 2
+        mean = (signal + sigma2) / norm
+        var = (sigma2 * sigma2 + 2.0 * signal * sigma2) / chirps / norm**2
+        return ExpectedMap(mean=mean, variance=var)
+    m1 = rice_mean(signal, sigma2)
+    var = jnp.maximum(signal + sigma2 - m1 * m1, 0.0) / chirps
+    if mode == "reference":
+        peak = leakage_peak(radar)
+        m1, var = m1 / peak, var / peak**2
+    zero = jnp.arange(keep) < maps.REFERENCE_ZERO
+    return ExpectedMap(mean=jnp.where(zero, 0.0, m1), variance=jnp.where(zero, 0.0, var))
+
+
+def axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """The (range_m, angle_deg) axes of ``mode``'s map, as :mod:`rotsim.maps` labels them."""
+    if mode == "calibrated":
+        return maps.calibrated_axes(cfg)
+    return maps.reference_axes(cfg, min(maps.REFERENCE_KEEP, cfg.samples))

@@ -1,0 +1,121 @@
+"""The expected map against the IF simulator, numpy's FFT, Monte Carlo and finite differences."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rotsim import expected, maps, signal
+from rotsim.config import RadarConfig
+from rotsim.targets import PointTarget, scene_scatterers
+
+
+def test_window_transform_is_the_fft_of_a_windowed_tone():
+    n = 64
+    nu = 10.37
+    tone = np.exp(2j * np.pi * nu * np.arange(n) / n)
+    for name in expected.WINDOW_COEFS:
+        w = maps.window(name, n)
+        # bin k of sum_m w[m] tone[m] exp(-2 pi i k m / n)
+        fft = np.fft.fft(w * tone)
+        model = np.asarray(expected.window_transform(name, n, nu - jnp.arange(n)))
+        np.testing.assert_allclose(model, fft, atol=2e-4 * np.abs(fft).max(), err_msg=name)
+
+
+def test_rect_gain_fast_path_matches_the_complex_kernel_at_and_near_a_peak():
+    n = 256
+    nu = jnp.concatenate(
+        [jnp.linspace(-3.0, 3.0, 601), jnp.array([0.0, 1e-4, 0.00099, 0.00101, 0.049])]
+    )
+    fast = np.asarray(expected.window_gain2("rect", n, nu))
+    full = np.abs(np.asarray(expected.window_transform("rect", n, nu))) ** 2
+    np.testing.assert_allclose(fast, full, atol=1e-6 * n * n)
+
+
+def test_rice_mean_against_rayleigh_and_monte_carlo():
+    sigma2 = 2.0
+    # no signal: the Rayleigh mean sigma sqrt(pi) / 2
+    assert float(expected.rice_mean(0.0, sigma2)) == pytest.approx(np.sqrt(np.pi * sigma2) / 2)
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(400_000, 2)) @ np.diag([1.0, 1.0]) * np.sqrt(sigma2 / 2)
+    noise = n[:, 0] + 1j * n[:, 1]
+    for nu2 in (0.3, 2.0, 10.0, 400.0):
+        mc = np.abs(np.sqrt(nu2) + noise)
+        sem = mc.std() / np.sqrt(mc.size)
+        got = float(expected.rice_mean(nu2, sigma2))
+        assert abs(got - mc.mean()) < 4 * sem, (nu2, got, mc.mean(), sem)
+    # a strong signal: finite (scaled Bessel functions) and tending to sqrt(nu2 + sigma2 / 2)
+    big = float(expected.rice_mean(1e8, sigma2))
+    assert big == pytest.approx(np.sqrt(1e8 + sigma2 / 2), rel=1e-6)  # float32
+
+
+def test_map_targets_shapes_are_checked():
+    with pytest.raises(ValueError, match="angle_deg has shape"):
+        expected.MapTargets(range_m=[5.0, 6.0], angle_deg=[1.0, 2.0, 3.0], rcs_dbsm=0.0)
+
+
+@pytest.mark.parametrize("mode", ["reference", "calibrated", "magnitude"])
+def test_expected_map_agrees_with_the_mean_of_noisy_simulations(mode):
+    """Chi-square of the mean of 6 seeded sweeps about the model, over every map pixel."""
+    cfg = RadarConfig(frames=40, fov_deg=20.0, chirps=32)
+    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+    # at antenna height: the map's slant range is then ground range minus the arm
+    truth = PointTarget(10.05 + float(cfg.arm_m), 10.0, height_m=float(cfg.height_m), rcs_dbsm=0)
+    scat = scene_scatterers([truth])
+    seeds = 6
+    sims = []
+    for seed in range(seeds):
+        stream = signal.simulate(radar, scat, jax.random.key(seed), chunk=20, adc=False)
+        ds = maps.range_angle_map(stream, cfg, mode=mode, window_name="hann")
+        sims.append(ds.intensity.sel(rx=0).values)
+    sim = np.mean(sims, axis=0)
+    model = expected.expected_map(
+        radar,
+        expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0),
+        mode=mode,
+        window_name="hann",
+    )
+    mean, var = np.asarray(model.mean), np.asarray(model.variance) / seeds
+    live = var > 0
+    assert sim.shape == mean.shape
+    assert np.all(sim[~live] == 0.0)  # the zeroed near bins
+    chi2 = float(np.sum((sim[live] - mean[live]) ** 2 / var[live]))
+    p = int(live.sum())
+    # chi2 / P has SD sqrt(2 / P) (0.027 for 2,800 pixels); 5 SD either side
+    assert abs(chi2 / p - 1.0) < 5 * np.sqrt(2.0 / p), (mode, chi2 / p, p)
+    # and about the target itself (slant 10.05 m: 51.5 bins; index 50 in reference and
+    # magnitude maps, 51-52 in calibrated ones), where it stands 1.5x over the floor
+    near = (slice(None), slice(46, 58))
+    z2 = (sim[near] - mean[near]) ** 2 / var[near]
+    assert abs(z2.mean() - 1.0) < 5 * np.sqrt(2.0 / z2.size), (mode, z2.mean())
+    peak = 40 + np.argmax(mean[20, 40:70])
+    assert peak == (51 if mode == "calibrated" else 50)
+    assert 40 + np.argmax(sim[20, 40:70]) == peak
+
+
+def test_gradient_matches_finite_differences_in_float64(x64):
+    cfg = RadarConfig(frames=30, fov_deg=30.0, chirps=16)
+    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+
+    def loss(p):
+        t = expected.MapTargets(
+            range_m=p[0:2],
+            angle_deg=p[2:4],
+            rcs_dbsm=p[4:6],
+            range_extent_m=p[6:8],
+            angle_extent_deg=p[8:10],
+        )
+        m = expected.expected_map(radar, t, mode="reference", floor_scale=p[10], quad=3)
+        w = jnp.linspace(0.5, 1.5, m.mean.size).reshape(m.mean.shape)
+        return jnp.sum(w * m.mean) + 1e3 * jnp.sum(w * jnp.sqrt(m.variance))
+
+    p0 = jnp.array([9.03, 12.31, 8.0, 21.0, -10.0, -5.0, 0.4, 1.2, 2.0, 4.0, 1.3])
+    g = np.asarray(jax.grad(loss)(p0))
+    f = jax.jit(loss)
+    for i in range(p0.size):
+        h = 1e-5 * max(1.0, abs(float(p0[i])))
+        e = jnp.zeros_like(p0).at[i].set(h)
+        fd = (float(f(p0 + e)) - float(f(p0 - e))) / (2 * h)
+        assert g[i] == pytest.approx(fd, rel=1e-5, abs=1e-8 * abs(float(f(p0)))), i

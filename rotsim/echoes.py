@@ -146,7 +146,10 @@ def echoes(cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers, t: Float[Arra
     dr = (2.0 * jnp.sum(d0 * e, axis=-1) + jnp.sum(e * e, axis=-1)) / (slant + r0)
     sigma = rcs(scat, geometry.antenna_position(cfg, phi))
     power = received_power(cfg, beam, sigma, slant, az, el)
-    amp = jnp.sqrt(power) * volts_per_root_watt(cfg) * counts_per_volt(cfg)
+    # sqrt with a finite gradient where the beam or a dead target gives no power at all
+    live = power > 0
+    root = jnp.where(live, jnp.sqrt(jnp.where(live, power, 1.0)), 0.0)
+    amp = root * volts_per_root_watt(cfg) * counts_per_volt(cfg)
     j = jnp.arange(cfg.rx)
     k_wave = 2.0 * jnp.pi / cfgmod.wavelength(cfg)
     rx_phase = -k_wave * cfgmod.rx_spacing(cfg) * j * jnp.sin(az)[..., None]

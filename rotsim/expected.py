@@ -32,7 +32,7 @@ from jaxtyping import Array, Float
 
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
-from rotsim import maps
+from rotsim import geometry, maps
 from rotsim.config import RadarConfig
 from rotsim.constants import SPEED_OF_LIGHT
 from rotsim.echoes import Scatterers
@@ -221,6 +221,8 @@ def expected_map(
     window_name: str = "hann",
     floor_scale: Array | float = 1.0,
     quad: int = 1,
+    frames: Array | None = None,
+    bins: Array | None = None,
 ) -> ExpectedMap:
     """The expected map of ``targets`` seen by ``radar`` in ``mode``, with its variance.
 
@@ -241,6 +243,9 @@ def expected_map(
     quad : int
         Scatterers per target along each of range and angle (1 for points; 3 or more when
         the extents are not zero).
+    frames, bins : int arrays, optional
+        A window of the map: the frame (angle) and range indices of the mode's map to model
+        (default all). The fit and the posterior model only the pixels near their targets.
 
     Returns
     -------
@@ -261,14 +266,16 @@ def expected_map(
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
     keep = min(maps.REFERENCE_KEEP, cfg.samples)
-    # the bins the mode's map holds: reference and magnitude keep true bins 1 .. keep
-    bins = jnp.arange(cfg.samples) if mode == "calibrated" else (jnp.arange(keep) + 1) % cfg.samples
+    index = jnp.arange(cfg.samples if mode == "calibrated" else keep) if bins is None else bins
+    # the FFT bins the mode's map holds: reference and magnitude keep true bins 1 .. keep
+    fft_bins = index if mode == "calibrated" else (index + 1) % cfg.samples
+    times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     scat = scatterers(cfg, targets, quad)
-    e = echomod.echoes(cfg, radar.beam, scat, _frame_times(cfg))
-    signal = tone_power(cfg, e.amplitude, e.delay_s, win, bins)  # (frames, bins)
-    signal = signal + leakage_power(radar, win)[bins][None, :]  # its sidelobes reach every bin
+    e = echomod.echoes(cfg, radar.beam, scat, times)
+    signal = tone_power(cfg, e.amplitude, e.delay_s, win, fft_bins)  # (frames, bins)
+    signal = signal + leakage_power(radar, win)[fft_bins][None, :]  # its sidelobes reach every bin
     wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
-    sigma2 = floor_scale * wsum2 * noise_floor(radar)[bins]  # E|FFT(noise)|^2 per bin
+    sigma2 = floor_scale * wsum2 * noise_floor(radar)[fft_bins]  # E|FFT(noise)|^2 per bin
     chirps = cfg.chirps
     if mode == "calibrated":
         norm = float(np.sum(maps.window(win, cfg.samples))) ** 2
@@ -280,7 +287,7 @@ def expected_map(
     if mode == "reference":
         peak = leakage_peak(radar)
         m1, var = m1 / peak, var / peak**2
-    zero = jnp.arange(keep) < maps.REFERENCE_ZERO
+    zero = index < maps.REFERENCE_ZERO
     return ExpectedMap(mean=jnp.where(zero, 0.0, m1), variance=jnp.where(zero, 0.0, var))
 
 
@@ -289,3 +296,14 @@ def axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
     if mode == "calibrated":
         return maps.calibrated_axes(cfg)
     return maps.reference_axes(cfg, min(maps.REFERENCE_KEEP, cfg.samples))
+
+
+def physical_axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """What each pixel of ``mode``'s map sees: slant range of its FFT bin (m) and the boresight
+    at the middle of its frame (deg). The authors' labels differ (see :mod:`rotsim.maps`)."""
+    dr = float(cfgmod.range_bin(cfg))
+    ang = np.asarray(geometry.frame_centre_boresight_deg(cfg), dtype=np.float64)
+    if mode == "calibrated":
+        return np.arange(cfg.samples) * dr, ang
+    keep = min(maps.REFERENCE_KEEP, cfg.samples)
+    return (np.arange(keep) + 1) * dr, ang

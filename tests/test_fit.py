@@ -1,0 +1,119 @@
+"""The fit: recovery of a known scene from the model's own noisy output, its convergence region,
+failure reports and input errors."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pandas as pd
+import pytest
+
+from estimators import fit
+from rotsim import config as cfgmod
+from rotsim import expected, maps
+from rotsim.config import RadarConfig
+from rotsim.dataset import make_map
+from rotsim.signal import Radar
+
+CFG = RadarConfig(frames=160, fov_deg=72.0, chirps=16)
+# slant range (m), azimuth (deg), RCS (dBsm), one at the sweep's 0-degree edge; ranges 0.3-0.5
+# bin off a whole bin: on a bin (8.0 m is 40.96 bins) a rectangular-window map's mean changes
+# only to second order with range, the misfit is flat there and the Gauss-Newton covariance
+# understates the error (seen: 5.4 sigma at 9.0 m, 46.08 bins)
+TRUTH = np.array(
+    [
+        [8.1, 15.0, -5.0],
+        [12.2, 40.0, 0.0],
+        [6.5, 60.0, -5.0],
+        [9.1, 0.0, 0.0],
+    ]
+)
+# starts off by up to 0.3 m and 5 deg, in every direction: the region the fit must converge from
+OFFSETS = np.array([[0.3, 5.0], [-0.3, -5.0], [0.2, -4.0], [-0.25, 5.0]])
+
+
+def model_map(seed: int) -> tuple:
+    """Four receivers' reference maps: the expected map plus Gaussian noise of its variance."""
+    radar = Radar(config=CFG)
+    m = expected.expected_map(
+        radar,
+        expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2]),
+        mode="reference",
+    )
+    mean, sd = np.asarray(m.mean, float), np.sqrt(np.asarray(m.variance, float))
+    keys = jax.random.split(jax.random.key(seed), CFG.rx)
+    noise = np.stack([np.asarray(jax.random.normal(k, mean.shape)) for k in keys])
+    values = np.where(sd > 0, mean + sd * noise, 0.0)
+    rng, ang = maps.reference_axes(CFG)
+    ds = make_map(
+        values,
+        ang,
+        rng,
+        mode="reference",
+        quantity="normalised magnitude",
+        db=False,
+        config={"radar": cfgmod.to_dict(CFG)},
+    )
+    return ds, radar
+
+
+def to_labels(ds, phys):
+    """Physical (slant range, azimuth) to the map's own axis labels, as a detector reports."""
+    pr, pa = expected.physical_axes(CFG, "reference")
+    b = np.interp(phys[:, 0], pr, np.arange(pr.size))
+    f = np.interp(phys[:, 1], pa, np.arange(pa.size))
+    return np.stack(
+        [
+            np.interp(b, np.arange(pr.size), ds["range_m"].values),
+            np.interp(f, np.arange(pa.size), ds["angle_deg"].values),
+        ],
+        axis=1,
+    )
+
+
+def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
+    ds, radar = model_map(seed=11)
+    starts = to_labels(ds, TRUTH[:, :2] + OFFSETS)
+    sol = fit.fit_map(ds, pd.DataFrame(starts, columns=["range_m", "angle_deg"]), radar=radar)
+    assert sol.count == 4
+    order = np.argsort(sol.range_m)
+    want = TRUTH[np.argsort(TRUTH[:, 0])]
+    got = np.stack([sol.range_m, sol.angle_deg, sol.rcs_dbsm], 1)[order]
+    sd = np.sqrt(np.diagonal(sol.covariance, axis1=1, axis2=2))[order, :3]
+    assert np.all(np.asarray(sol.result) == 0), sol.result_name
+    assert sol.fit_ok.all()
+    np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.05)
+    # the angle's SD is 0.25-0.7 deg at these SNRs: the covariance describes the errors, every
+    # parameter within 4 sigma (no false minimum a bin or a beam away)
+    np.testing.assert_array_less(np.abs(got - want) / sd, 4.0)
+    # the model's own noise: chi-square per degree of freedom near 1 in every window
+    np.testing.assert_array_less(np.abs(sol.chi2_dof - 1.0), 0.25)
+    table = sol.to_frame()
+    assert list(table.columns) == fit.FIT_COLUMNS and len(table) == 4
+
+
+def test_a_fit_that_runs_out_of_steps_is_reported_and_can_raise():
+    ds, radar = model_map(seed=12)
+    starts = to_labels(ds, TRUTH[:, :2] + OFFSETS)
+    sol = fit.fit_map(ds, starts, radar=radar, max_steps=1)
+    assert sol.count >= 1
+    names = set(sol.result_name)
+    assert "nonlinear_max_steps_reached" in names
+    assert not sol.fit_ok[np.asarray(sol.result) != 0].any()
+    assert (sol.to_frame()["fit_ok"] == sol.fit_ok).all()
+    with pytest.raises(RuntimeError, match="did not succeed: nonlinear_max_steps_reached"):
+        fit.fit_map(ds, starts, radar=radar, max_steps=1, throw=True)
+
+
+def test_no_detections_give_an_empty_table_and_bad_options_name_themselves():
+    ds, radar = model_map(seed=13)
+    sol = fit.fit_map(ds, np.zeros((0, 2)), radar=radar)
+    assert sol.count == 0 and len(sol.to_frame()) == 0
+    with pytest.raises(ValueError, match="starts is 0, expected an integer >= 1"):
+        fit.fit_map(ds, np.zeros((0, 2)), starts=0)
+    with pytest.raises(ValueError, match="window_m is -1"):
+        fit.fit_map(ds, np.zeros((0, 2)), window_m=-1)
+    bad = ds.copy()
+    bad.attrs["config"] = "{}"
+    with pytest.raises(ValueError, match="carries no radar configuration"):
+        fit.fit_map(bad, np.zeros((1, 2)))

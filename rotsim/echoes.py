@@ -170,8 +170,10 @@ def measurable(
     Each scatterer is weighted by the power it returns with the beam pointed at it in azimuth
     (RCS x elevation gain^2 / R^4 with the boresight on it); azimuths are taken from the
     rotor axis.
-    Azimuths are averaged as unit vectors, in degrees in [-180, 180): a target just right of
-    the 0-degree edge is at -0.1 deg, not 359.9 deg, so errors against it stay small.
+    Azimuths are averaged as unit vectors and given in degrees within 180 of the middle of the
+    sweep (``start + direction FoV / 2``): for the paper's 0-180 sweep a target just right of
+    the 0-degree edge is at -0.1 deg, not 359.9, and one at the 180-degree edge at 180.0, not
+    -180.0, so errors against either stay small.
     """
     azimuth = jnp.arctan2(scat.pos[:, 1], scat.pos[:, 0])
     ant = geometry.antenna_position(cfg, azimuth)
@@ -182,4 +184,5 @@ def measurable(
     r = jnp.zeros(n).at[scat.target].add(w * slant) / wsum
     cx = jnp.zeros(n).at[scat.target].add(w * jnp.cos(azimuth))
     cy = jnp.zeros(n).at[scat.target].add(w * jnp.sin(azimuth))
-    return r, (jnp.rad2deg(jnp.arctan2(cy, cx)) + 180.0) % 360.0 - 180.0
+    mid = cfg.start_deg + cfg.direction * cfg.fov_deg / 2.0
+    return r, mid + (jnp.rad2deg(jnp.arctan2(cy, cx)) - mid + 180.0) % 360.0 - 180.0

@@ -109,5 +109,9 @@ def test_measurable_angle_of_an_edge_target_stays_near_zero(tmp_path):
         '[[target]]\nkind = "car"\nrange_m = 15\nangle_deg = 0\nheading_deg = 90\n', tmp_path
     )
     t = truth(scene)
-    assert -180.0 <= t.measurable_angle_deg[0] < 180.0
     assert abs(t.measurable_angle_deg[0]) < 1.0
+    # and one at the 180-degree edge near 180, not -180 (the sweep's middle is 90 deg)
+    scene = _scene(
+        '[[target]]\nkind = "car"\nrange_m = 15\nangle_deg = 180\nheading_deg = 90\n', tmp_path
+    )
+    assert abs(truth(scene).measurable_angle_deg[0] - 180.0) < 1.0

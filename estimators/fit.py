@@ -95,6 +95,8 @@ FIT_COLUMNS = [
     "steps",
     "fit_ok",
 ]
+# what the fit and the posterior add to a detection table: SDs and 90% intervals
+INTERVAL_COLUMNS = ["range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi"]
 DEAD_RCS_DB = -200.0  # padding targets: no power to speak of
 PARAMS = 4  # range, angle, rcs, log floor
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
@@ -295,6 +297,7 @@ class FitSolution:
     windows: Windows | None = field(default=None, repr=False)
     mode: str = "reference"
     dropped: int = 0
+    window_name: str = "hann"
 
     @property
     def count(self) -> int:
@@ -656,6 +659,7 @@ def fit_map(
         windows=Windows(win.frames[:m], win.bins[:m], win.data[:m]),
         mode=mode,
         dropped=dropped,
+        window_name=window,
     )
 
 

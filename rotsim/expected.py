@@ -25,6 +25,7 @@ A fit accounts for them with its free floor and model-mismatch variance.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import i0e, i1e
@@ -307,3 +308,31 @@ def physical_axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
         return np.arange(cfg.samples) * dr, ang
     keep = min(maps.REFERENCE_KEEP, cfg.samples)
     return (np.arange(keep) + 1) * dr, ang
+
+
+def sample_map(radar: Radar, targets: MapTargets, key: jax.Array, *, mode: str = "reference"):
+    """A map drawn from the model: every receiver's expected map plus Gaussian noise of the
+    model's variance (receiver r from ``fold_in(key, r)``), as a map Dataset with the mode's
+    axes and the radar's configuration. The map-domain simulator: no IF signal, no clutter."""
+    from rotsim.dataset import make_map
+
+    cfg = radar.config
+    m = expected_map(radar, targets, mode=mode)
+    mean, sd = np.asarray(m.mean, float), np.sqrt(np.asarray(m.variance, float))
+    noise = np.stack(
+        [
+            np.asarray(jax.random.normal(jax.random.fold_in(key, r), mean.shape))
+            for r in range(cfg.rx)
+        ]
+    )
+    rng, ang = axes(cfg, mode)
+    quantity = {"reference": "normalised magnitude", "magnitude": "magnitude"}.get(mode, "power")
+    return make_map(
+        np.where(sd > 0, mean + sd * noise, 0.0),
+        ang,
+        rng,
+        mode=mode,
+        quantity=quantity,
+        db=False,
+        config={"radar": cfgmod.to_dict(cfg), "window": "hann" if mode == "calibrated" else None},
+    )

@@ -9,10 +9,8 @@ import pandas as pd
 import pytest
 
 from estimators import fit
-from rotsim import config as cfgmod
-from rotsim import expected, maps
+from rotsim import expected
 from rotsim.config import RadarConfig
-from rotsim.dataset import make_map
 from rotsim.signal import Radar
 
 CFG = RadarConfig(frames=160, fov_deg=72.0, chirps=16)
@@ -35,26 +33,8 @@ OFFSETS = np.array([[0.3, 5.0], [-0.3, -5.0], [0.2, -4.0], [-0.25, 5.0]])
 def model_map(seed: int) -> tuple:
     """Four receivers' reference maps: the expected map plus Gaussian noise of its variance."""
     radar = Radar(config=CFG)
-    m = expected.expected_map(
-        radar,
-        expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2]),
-        mode="reference",
-    )
-    mean, sd = np.asarray(m.mean, float), np.sqrt(np.asarray(m.variance, float))
-    keys = jax.random.split(jax.random.key(seed), CFG.rx)
-    noise = np.stack([np.asarray(jax.random.normal(k, mean.shape)) for k in keys])
-    values = np.where(sd > 0, mean + sd * noise, 0.0)
-    rng, ang = maps.reference_axes(CFG)
-    ds = make_map(
-        values,
-        ang,
-        rng,
-        mode="reference",
-        quantity="normalised magnitude",
-        db=False,
-        config={"radar": cfgmod.to_dict(CFG)},
-    )
-    return ds, radar
+    targets = expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2])
+    return expected.sample_map(radar, targets, jax.random.key(seed)), radar
 
 
 def to_labels(ds, phys):

@@ -1,0 +1,450 @@
+"""Posterior uncertainty of fitted targets with emcee, and highest-density intervals.
+
+:func:`sample_posterior` starts from a :class:`estimators.fit.FitSolution` and samples each
+target's range, angle, RCS and window floor with emcee's affine-invariant ensemble sampler on a
+jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every walker).
+
+- Likelihood: the fit's weighted residuals (the model's own variance plus the window's mismatch
+  variance, held at the fit) over the target's window, Gaussian.
+- Groups: a target is sampled in its own window with its neighbours held at the fit; targets
+  whose windows overlap are sampled jointly over the union of their windows (pixels in two
+  windows counted once).
+- Priors, uniform: range over the window; angle over the sweep widened by one beamwidth on each
+  side (a target just outside the swept field of view is still seen through the beam); RCS over
+  [-80, 80] dBsm; log floor over [-10, 10].
+- Intervals: highest-density intervals (the shortest interval holding 68% or 90% of the
+  samples): an equal-tailed interval can never contain a truth that sits on a prior boundary,
+  as the 0- and 180-degree targets do.
+- Diagnostics: integrated autocorrelation time (emcee's estimator), acceptance fraction and
+  effective sample size; :class:`ChainTooShortWarning` when the chain is shorter than 50
+  autocorrelation times, where those estimates are not reliable.
+
+Random draws: the walkers' start and emcee's own generator are seeded from
+``fold_in(key, group)``, so a target's samples do not depend on which others are sampled.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import emcee
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from estimators import fit as fitmod
+from rotsim import config as cfgmod
+from rotsim.signal import Radar
+
+__all__ = [
+    "POSTERIOR_COLUMNS",
+    "ChainTooShortWarning",
+    "Chain",
+    "PosteriorSolution",
+    "hdi",
+    "run_emcee",
+    "sample_posterior",
+]
+
+POSTERIOR_COLUMNS = [
+    "range_m",
+    "angle_deg",
+    "rcs_dbsm",
+    *fitmod.INTERVAL_COLUMNS,
+    "range_lo68",
+    "range_hi68",
+    "angle_lo68",
+    "angle_hi68",
+    "tau",
+    "acceptance",
+    "ess",
+]
+RCS_PRIOR_DB = (-80.0, 80.0)
+# differential-evolution moves: on the fitted scenes' posteriors (range, angle, RCS and floor
+# strongly correlated) their autocorrelation time was 35 steps against 84 for emcee's default
+# stretch move (12 parameters, 26 walkers)
+MOVES = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+FLOOR_PRIOR = (-10.0, 10.0)
+
+
+class ChainTooShortWarning(UserWarning):
+    """The chain is shorter than 50 autocorrelation times: tau and ESS are rough."""
+
+
+def hdi(samples: np.ndarray, prob: float) -> tuple[float, float]:
+    """Shortest interval holding a fraction ``prob`` of 1-D ``samples``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).exponential(size=100_000)
+    >>> lo, hi = hdi(x, 0.9)   # the density is highest at 0, so the interval starts there
+    >>> round(lo, 2), round(hi, 1)
+    (0.0, 2.3)
+    """
+    if not 0 < prob < 1:
+        raise ValueError(f"prob is {prob!r}, expected a number in (0, 1)")
+    x = np.sort(np.asarray(samples, dtype=float).ravel())
+    if x.size == 0:
+        raise ValueError("hdi needs at least one sample")
+    k = max(1, int(np.ceil(prob * x.size)))
+    widths = x[k - 1 :] - x[: x.size - k + 1]
+    i = int(np.argmin(widths))
+    return float(x[i]), float(x[i + k - 1])
+
+
+@dataclass
+class Chain:
+    """An emcee run: flat samples after burn-in, and its diagnostics."""
+
+    samples: np.ndarray  # (draws, ndim)
+    tau: np.ndarray  # (ndim,) integrated autocorrelation time, steps
+    acceptance: float
+    ess: float  # effective samples of the slowest parameter
+    short: bool
+
+
+def run_emcee(
+    log_prob,
+    p0: np.ndarray,
+    *,
+    steps: int,
+    burn: int,
+    seed: int,
+) -> Chain:
+    """Run emcee's ensemble sampler on a vectorised ``log_prob`` from walkers ``p0``.
+
+    ``log_prob`` maps (walkers, ndim) to (walkers,). Warns :class:`ChainTooShortWarning` when
+    the kept chain is under 50 autocorrelation times.
+    """
+    p0 = np.asarray(p0, dtype=float)
+    if p0.ndim != 2 or p0.shape[0] < 2 * p0.shape[1]:
+        raise ValueError(
+            f"p0 has shape {p0.shape}; expected (walkers, ndim) with walkers >= 2 ndim"
+        )
+    if not 0 <= burn < steps:
+        raise ValueError(f"burn is {burn}, expected 0 <= burn < steps ({steps})")
+    walkers, ndim = p0.shape
+    sampler = emcee.EnsembleSampler(
+        walkers,
+        ndim,
+        lambda p: np.asarray(log_prob(p), dtype=float),
+        vectorize=True,
+        moves=MOVES,
+    )
+    sampler.random_state = np.random.RandomState(seed).get_state()
+    sampler.run_mcmc(p0, steps, progress=False)
+    chain = np.asarray(sampler.get_chain(discard=burn))  # (steps - burn, walkers, ndim)
+    tau = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True, tol=0), dtype=float)
+    kept = steps - burn
+    short = bool(kept < 50 * np.max(tau))
+    if short:
+        warnings.warn(
+            f"the chain keeps {kept} steps, under 50 autocorrelation times "
+            f"(tau up to {np.max(tau):.1f} steps): run more steps for reliable tau and ESS",
+            ChainTooShortWarning,
+            stacklevel=2,
+        )
+    return Chain(
+        samples=chain.reshape(-1, ndim),
+        tau=tau,
+        acceptance=float(np.mean(sampler.acceptance_fraction)),
+        ess=float(walkers * kept / np.max(tau)),
+        short=short,
+    )
+
+
+@dataclass
+class PosteriorSolution:
+    """Per target: posterior means, SDs, 68% and 90% HDIs, diagnostics, and the samples."""
+
+    table: pd.DataFrame
+    samples: list[np.ndarray]  # per target: (draws, 4) range, angle, rcs, log floor
+    groups: list[list[int]]
+
+    def to_frame(self) -> pd.DataFrame:
+        return self.table.copy()
+
+
+class _GroupPosterior(eqx.Module):
+    problem: fitmod._Problem
+    theta: jax.Array  # all targets' fitted (range, angle, rcs), neighbours held here
+    members: jax.Array  # (G,) indices into theta
+    win_f: jax.Array
+    win_b: jax.Array
+    win_n: jax.Array
+    data: jax.Array
+    weight: jax.Array  # includes the overlap multiplicity
+    lo: jax.Array  # (G, 4) prior box
+    hi: jax.Array
+
+    def __call__(self, p):
+        """log posterior of one walker's parameters p (G * 4,)."""
+        q = p.reshape(-1, fitmod.PARAMS)
+        th = self.theta.at[self.members].set(q[:, :3])
+        inside = jnp.all((q >= self.lo) & (q <= self.hi))
+
+        def one(g):
+            mean, _ = self.problem.window_model(
+                th, q[g, 3], self.win_f[g], self.win_b[g], self.win_n[g]
+            )
+            return jnp.sum(((self.data[g] - mean) * self.weight[g]) ** 2)
+
+        chi2 = jnp.sum(jax.vmap(one)(jnp.arange(q.shape[0])))
+        return jnp.where(inside, -0.5 * chi2, -jnp.inf)
+
+
+@eqx.filter_jit
+def _vector_log_prob(post: _GroupPosterior, p):
+    return jax.vmap(post)(p)
+
+
+def _groups(win: fitmod.Windows) -> list[list[int]]:
+    """Targets whose windows overlap, transitively: connected components."""
+    n = win.frames.shape[0]
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            overlap_f = (
+                win.frames[i, 0] <= win.frames[j, -1] and win.frames[j, 0] <= win.frames[i, -1]
+            )
+            overlap_b = win.bins[i, 0] <= win.bins[j, -1] and win.bins[j, 0] <= win.bins[i, -1]
+            if overlap_f and overlap_b:
+                parent[find(i)] = find(j)
+    out: dict[int, list[int]] = {}
+    for i in range(n):
+        out.setdefault(find(i), []).append(i)
+    return list(out.values())
+
+
+def _beamwidth_deg(radar: Radar) -> float:
+    hpbw = getattr(radar.beam, "hpbw_az_deg", None)
+    return float(hpbw) if hpbw is not None else 45.0
+
+
+def sample_posterior(
+    ds: xr.Dataset,
+    solution: fitmod.FitSolution,
+    *,
+    radar: Radar | None = None,
+    walkers: int = 16,
+    steps: int = 2500,
+    burn: int = 400,
+    key: jax.Array | None = None,
+    window_m: float = 0.8,
+    window_deg: float = 20.0,
+) -> PosteriorSolution:
+    """Sample the posterior of every fitted target (see the module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The map the solution was fitted to.
+    solution : FitSolution
+        From :func:`estimators.fit.fit_map` on ``ds`` (same ``radar``).
+    walkers, steps, burn : int
+        emcee walkers per parameter group of 4, steps per walker, steps discarded.
+    key : jax.random key, optional
+        Seeds the walkers and emcee (default ``jax.random.key(0)``).
+    window_m, window_deg : float
+        As in the fit: the windows the likelihood runs over.
+
+    Returns
+    -------
+    PosteriorSolution
+        ``table`` has :data:`POSTERIOR_COLUMNS`; ``lo``/``hi`` are 90% HDIs, ``lo68``/``hi68``
+        68% HDIs; ``range_sd``/``angle_sd`` posterior SDs.
+    """
+    radar = fitmod.map_radar(ds, radar)
+    cfg = radar.config
+    key = jax.random.key(0) if key is None else key
+    n = solution.count
+    if n == 0:
+        return PosteriorSolution(pd.DataFrame(columns=POSTERIOR_COLUMNS), [], [])
+    if solution.windows is None:
+        raise ValueError("the fit solution carries no windows: fit it with estimators.fit")
+    data, n_rx = fitmod.map_data(ds)
+    mode = solution.mode
+    problem = fitmod._Problem(radar=radar, mode=mode, window_name=solution.window_name, rx=n_rx)
+    size = fitmod._bucket(n)
+    params = np.concatenate(
+        [
+            fitmod._pad(
+                np.stack([solution.range_m, solution.angle_deg, solution.rcs_dbsm], 1), size
+            ),
+            np.zeros((size, 1)),
+        ],
+        axis=1,
+    )
+    params[:n, 3] = solution.log_floor
+    real = np.arange(size) < n
+    win = solution.windows
+    win_n_all = fitmod._neighbours(params, real, window_m, window_deg)
+    theta = jnp.asarray(params[:, :3])
+    fov_lo = float(cfg.start_deg) - _beamwidth_deg(radar)
+    fov_hi = float(cfg.start_deg) + float(cfg.fov_deg) + _beamwidth_deg(radar)
+    dr = float(cfgmod.range_bin(cfg))
+    rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
+    groups = _groups(win)
+    for gi, members in enumerate(groups):
+        g = len(members)
+        m_idx = np.array(members)
+        weight = np.zeros((g, *win.data.shape[1:]))
+        w_fit = fitmod._all_weights(
+            problem,
+            theta,
+            jnp.asarray(params[:, 3]),
+            jnp.asarray(_pad_idx(win.frames, size)),
+            jnp.asarray(_pad_idx(win.bins, size)),
+            jnp.asarray(win_n_all),
+            jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)])),
+        )
+        mult = _overlap(win, m_idx, data.shape)
+        weight = np.asarray(w_fit)[m_idx] * mult
+        r_lo = np.array([win.bins[i, 0] for i in members]) * dr
+        lo = np.stack(
+            [
+                np.maximum(r_lo, 0.0) + (0 if mode == "calibrated" else dr),
+                np.full(g, fov_lo),
+                np.full(g, RCS_PRIOR_DB[0]),
+                np.full(g, FLOOR_PRIOR[0]),
+            ],
+            1,
+        )
+        hi = np.stack(
+            [
+                np.array([win.bins[i, -1] for i in members]) * dr
+                + (0 if mode == "calibrated" else dr),
+                np.full(g, fov_hi),
+                np.full(g, RCS_PRIOR_DB[1]),
+                np.full(g, FLOOR_PRIOR[1]),
+            ],
+            1,
+        )
+        post = _GroupPosterior(
+            problem=problem,
+            theta=theta,
+            members=jnp.asarray(m_idx),
+            win_f=jnp.asarray(win.frames[m_idx]),
+            win_b=jnp.asarray(win.bins[m_idx]),
+            win_n=jnp.asarray(win_n_all[m_idx]),
+            data=jnp.asarray(win.data[m_idx]),
+            weight=jnp.asarray(weight),
+            lo=jnp.asarray(lo),
+            hi=jnp.asarray(hi),
+        )
+        centre = params[m_idx].ravel()
+        sd = np.sqrt(
+            np.clip(np.diagonal(solution.covariance[m_idx], axis1=1, axis2=2), 1e-10, None)
+        ).ravel()
+        sd = np.where(np.isfinite(sd), sd, 0.01)
+        gkey = jax.random.fold_in(key, int(m_idx[0]))
+        k_start, k_emcee = jax.random.split(gkey)
+        nw = max(walkers, 2 * centre.size + 2)
+        ball = np.asarray(jax.random.normal(k_start, (nw, centre.size)), dtype=float)
+        p0 = np.clip(centre + 0.5 * sd * ball, lo.ravel() + 1e-9, hi.ravel() - 1e-9)
+        seed = int(jax.random.randint(k_emcee, (), 0, 2**31 - 1))
+        chain = run_emcee(
+            lambda p, post=post: _vector_log_prob(post, jnp.asarray(p, dtype=jnp.float32)),
+            p0,
+            steps=steps,
+            burn=burn,
+            seed=seed,
+        )
+        for j, t in enumerate(members):
+            s = chain.samples[:, j * fitmod.PARAMS : (j + 1) * fitmod.PARAMS]
+            samples[t] = s
+            r90, a90 = hdi(s[:, 0], 0.9), hdi(s[:, 1], 0.9)
+            r68, a68 = hdi(s[:, 0], 0.68), hdi(s[:, 1], 0.68)
+            rows.append(
+                (
+                    t,
+                    {
+                        "range_m": float(np.mean(s[:, 0])),
+                        "angle_deg": float(np.mean(s[:, 1])),
+                        "rcs_dbsm": float(np.mean(s[:, 2])),
+                        "range_sd": float(np.std(s[:, 0], ddof=1)),
+                        "angle_sd": float(np.std(s[:, 1], ddof=1)),
+                        "range_lo": r90[0],
+                        "range_hi": r90[1],
+                        "angle_lo": a90[0],
+                        "angle_hi": a90[1],
+                        "range_lo68": r68[0],
+                        "range_hi68": r68[1],
+                        "angle_lo68": a68[0],
+                        "angle_hi68": a68[1],
+                        "tau": float(np.max(chain.tau)),
+                        "acceptance": chain.acceptance,
+                        "ess": chain.ess,
+                    },
+                )
+            )
+        del gi
+    rows.sort(key=lambda r: r[0])
+    table = pd.DataFrame([r for _, r in rows], columns=POSTERIOR_COLUMNS)
+    return PosteriorSolution(table=table, samples=samples, groups=groups)
+
+
+def _pad_idx(idx: np.ndarray, size: int) -> np.ndarray:
+    if idx.shape[0] >= size:
+        return idx[:size]
+    return np.concatenate([idx, np.repeat(idx[:1], size - idx.shape[0], axis=0)])
+
+
+def _overlap(win: fitmod.Windows, members: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """1 / sqrt(how many of the group's windows hold each pixel): overlaps count once."""
+    count = np.zeros(shape)
+    for t in members:
+        count[np.ix_(win.frames[t], win.bins[t])] += 1
+    return np.stack([1.0 / np.sqrt(count[np.ix_(win.frames[t], win.bins[t])]) for t in members])
+
+
+def corner_plot(solution: PosteriorSolution, target: int, path, *, truth=None):
+    """Corner plot (matplotlib) of one target's range, angle and RCS samples; returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rotsim.atomic import atomic_path
+
+    if not 0 <= target < len(solution.samples):
+        raise ValueError(f"target is {target}, expected 0 <= target < {len(solution.samples)}")
+    s = solution.samples[target][:, :3]
+    names = ["range (m)", "angle (deg)", "RCS (dBsm)"]
+    fig, axes = plt.subplots(3, 3, figsize=(7, 7), dpi=100)
+    for i in range(3):
+        for j in range(3):
+            ax = axes[i, j]
+            if j > i:
+                ax.axis("off")
+                continue
+            if i == j:
+                ax.hist(s[:, i], bins=40, color="C0", histtype="step")
+                for v in hdi(s[:, i], 0.9):
+                    ax.axvline(v, color="C1", ls="--", lw=1)
+            else:
+                ax.hist2d(s[:, j], s[:, i], bins=40, cmap="Blues")
+            if truth is not None and i == j and i < len(truth):
+                ax.axvline(truth[i], color="k", lw=1)
+            if i == 2:
+                ax.set_xlabel(names[j])
+            if j == 0 and i > 0:
+                ax.set_ylabel(names[i])
+    fig.suptitle(f"target {target}: posterior (dashed: 90% HDI)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path

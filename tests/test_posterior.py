@@ -1,0 +1,95 @@
+"""The posterior: emcee against an analytic linear-Gaussian posterior, HDIs, and the sampler on
+a fitted scene."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from estimators import posterior
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_fit import TRUTH, model_map, to_labels  # noqa: E402
+
+
+def test_hdi_of_known_distributions():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=200_000)
+    lo, hi = posterior.hdi(x, 0.9)
+    assert lo == pytest.approx(-1.6449, abs=0.02) and hi == pytest.approx(1.6449, abs=0.02)
+    # a density highest at a boundary: the HDI starts there, the equal-tailed interval cannot
+    e = rng.exponential(size=200_000)
+    lo, hi = posterior.hdi(e, 0.9)
+    assert lo == pytest.approx(0.0, abs=1e-3) and hi == pytest.approx(-np.log(0.1), abs=0.03)
+    with pytest.raises(ValueError, match="prob is 1.5"):
+        posterior.hdi(x, 1.5)
+
+
+def test_emcee_matches_the_analytic_linear_gaussian_posterior():
+    """y = A theta + noise, Gaussian prior: the posterior is Gaussian with known mean and cov."""
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(30, 3))
+    theta_true = np.array([0.5, -1.0, 2.0])
+    sigma, prior_sd = 0.5, 3.0
+    y = a @ theta_true + sigma * rng.normal(size=30)
+    prec = a.T @ a / sigma**2 + np.eye(3) / prior_sd**2
+    cov = np.linalg.inv(prec)
+    mean = cov @ (a.T @ y / sigma**2)
+    aj, yj = jnp.asarray(a), jnp.asarray(y)
+
+    @jax.jit
+    def log_prob(p):
+        r = (yj[None, :] - p @ aj.T) / sigma
+        return -0.5 * jnp.sum(r * r, axis=1) - 0.5 * jnp.sum(p * p, axis=1) / prior_sd**2
+
+    p0 = mean + 0.01 * rng.normal(size=(16, 3))
+    chain = posterior.run_emcee(log_prob, p0, steps=4000, burn=500, seed=3)
+    assert not chain.short
+    assert 0.2 < chain.acceptance < 0.9
+    # the sample mean within 4 Monte-Carlo standard errors (from the effective sample size)
+    se = np.sqrt(np.diag(cov) / chain.ess)
+    np.testing.assert_array_less(np.abs(chain.samples.mean(axis=0) - mean) / se, 4.0)
+    # and the covariance within 15% (its own Monte-Carlo error is about sqrt(2 / ESS))
+    np.testing.assert_allclose(
+        np.cov(chain.samples.T), cov, rtol=0.15, atol=0.15 * np.diag(cov).max()
+    )
+
+
+def test_a_short_chain_warns():
+    @jax.jit
+    def log_prob(p):
+        return -0.5 * jnp.sum(p * p, axis=1)
+
+    p0 = np.random.default_rng(0).normal(size=(8, 2))
+    with pytest.warns(posterior.ChainTooShortWarning, match="under 50 autocorrelation times"):
+        posterior.run_emcee(log_prob, p0, steps=60, burn=10, seed=0)
+
+
+def test_posterior_of_a_fitted_scene_covers_the_truth(tmp_path):
+    from estimators import fit
+
+    ds, radar = model_map(seed=21)
+    sol = fit.fit_map(ds, to_labels(ds, TRUTH[:, :2]), radar=radar)
+    post = posterior.sample_posterior(ds, sol, radar=radar)
+    t = post.to_frame()
+    assert list(t.columns) == posterior.POSTERIOR_COLUMNS and len(t) == sol.count == 4
+    order = np.argsort(t["range_m"].to_numpy())
+    want = TRUTH[np.argsort(TRUTH[:, 0])]
+    t = t.iloc[order]
+    # every truth in its 90% HDI: the chance all 8 are in is 0.9^8 = 0.43 if exact, so check
+    # the looser 99.9% statement that none is further than 2 interval half-widths out
+    for col, k in (("range", 0), ("angle", 1)):
+        lo, hi = t[f"{col}_lo"].to_numpy(), t[f"{col}_hi"].to_numpy()
+        half = 0.5 * (hi - lo)
+        assert np.all((want[:, k] > lo - 2 * half) & (want[:, k] < hi + 2 * half)), col
+    # the posterior SDs agree with the fit's Gauss-Newton SDs within a factor 2 off a bin edge
+    gn = np.sqrt(np.diagonal(sol.covariance, axis1=1, axis2=2))[order]
+    ratio = t["angle_sd"].to_numpy() / gn[:, 1]
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    png = posterior.corner_plot(post, 0, tmp_path / "corner.png", truth=want[0])
+    assert Path(png).stat().st_size > 10_000

@@ -28,6 +28,7 @@ import jax
 import numpy as np
 import pandas as pd
 
+from estimators.fit import INTERVAL_COLUMNS
 from experiments import metrics
 from rotsim import maps, signal
 from rotsim.atomic import atomic_path, write_text
@@ -59,6 +60,12 @@ PAPER = {
 PAPER_ANGLE_BINS = {"<3": 29, "3-6": 29, "6-10": 45, ">10": 17}
 TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
+METHODS = ("morph", "cfar", "fit", "posterior")
+ESTIMATE_TAG = (
+    0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
+)
+# what fit and posterior add to targets.csv: SDs and 90% intervals, and the fit's verdict
+UNCERTAINTY_COLUMNS = (*INTERVAL_COLUMNS, "fit_ok")
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
 
@@ -79,12 +86,19 @@ def simulate_case(scene: Scene, key: jax.Array):
     return maps.range_angle_map(signal.simulate(scene.radar, scat, key), cfg, mode="reference")
 
 
-def estimate(ds, *, method: str, source: str, workdir: Path) -> pd.DataFrame:
-    """Detections of one map: morph on renders or the numeric map, or CFAR on the map."""
+def estimate(
+    ds, *, method: str, source: str, workdir: Path, key: jax.Array | None = None
+) -> pd.DataFrame:
+    """Detections of one map: morph on renders or the numeric map, CFAR on the map, or the
+    fit / posterior (:mod:`estimators.refine`) on the map."""
     if method == "cfar":
         from estimators.cfar import detect_cfar
 
         return detect_cfar(ds)
+    if method in ("fit", "posterior"):
+        from estimators.refine import detect_refined
+
+        return detect_refined(ds, method=method, key=key)
     from estimators.morph import detect_image, detect_map
 
     if source == "map":
@@ -119,7 +133,13 @@ def score_case(
     key = jax.random.fold_in(jax.random.key(seed), index)
     ds = simulate_case(scene, key)
     with tempfile.TemporaryDirectory() as tmp:
-        det = estimate(ds, method=method, source=source, workdir=Path(tmp))
+        det = estimate(
+            ds,
+            method=method,
+            source=source,
+            workdir=Path(tmp),
+            key=jax.random.fold_in(key, ESTIMATE_TAG),
+        )
     t = truth(scene)
     truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
     est_xy = det[["range_m", "angle_deg"]].to_numpy(dtype=float).reshape(-1, 2)
@@ -139,6 +159,11 @@ def score_case(
                 "est_range_m": None if j is None else round(float(est_xy[j, 0]), 4),
                 "est_angle_deg": None if j is None else round(float(est_xy[j, 1]), 4),
                 "matched": j is not None,
+                **{
+                    col: None if j is None else _cell(det[col].iloc[j])
+                    for col in UNCERTAINTY_COLUMNS
+                    if col in det.columns
+                },
             }
         )
     summary = {
@@ -150,6 +175,12 @@ def score_case(
         "gospa": metrics.gospa(truth_xy, est_xy)["total"],
     }
     return rows, summary
+
+
+def _cell(v):
+    if isinstance(v, bool | np.bool_):
+        return bool(v)
+    return round(float(v), 4)
 
 
 def run(
@@ -165,10 +196,12 @@ def run(
     workers: int = 1,
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary."""
-    if method not in ("morph", "cfar"):
-        raise ValueError(f"method is {method!r}, expected 'morph' or 'cfar'")
+    if method not in METHODS:
+        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if source not in ("figure", "map"):
         raise ValueError(f"input is {source!r}, expected 'figure' or 'map'")
+    if method in ("fit", "posterior") and source != "map":
+        raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:

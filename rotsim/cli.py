@@ -68,7 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("estimate", help="detect targets on a map.nc or a figure image")
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
-    e.add_argument("--method", choices=("morph", "cfar"), default="morph")
+    e.add_argument(
+        "--method",
+        choices=("morph", "cfar", "fit", "posterior"),
+        default="morph",
+        help="fit/posterior refine the morph and CFAR detections with the physics model (maps)",
+    )
     e.add_argument("--out", required=True, type=Path, help="detections.csv (a PNG goes beside it)")
     e.add_argument(
         "--range-extent",
@@ -88,8 +93,14 @@ def _parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
-    t.add_argument("--method", choices=("morph", "cfar"), default="morph")
-    t.add_argument("--input", choices=("figure", "map"), default="figure", dest="source")
+    t.add_argument("--method", choices=("morph", "cfar", "fit", "posterior"), default="morph")
+    t.add_argument(
+        "--input",
+        choices=("figure", "map"),
+        default=None,
+        dest="source",
+        help="renders (default for morph) or numeric maps (default, and required, otherwise)",
+    )
     t.add_argument("--cases", nargs="+", help="Table 2 cases (default: all 29)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--frames", type=_positive, help="frames per sweep (default 800)")
@@ -141,10 +152,11 @@ def _estimate(args: argparse.Namespace) -> int:
 def _table3(args: argparse.Namespace) -> int:
     from experiments.table3 import run
 
+    source = args.source or ("figure" if args.method == "morph" else "map")
     run(
         args.out,
         method=args.method,
-        source=args.source,
+        source=source,
         cases=args.cases,
         seed=args.seed,
         text_car=args.text_car,

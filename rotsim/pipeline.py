@@ -147,6 +147,7 @@ def process_capture(
 
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+METHODS = ("morph", "cfar", "fit", "posterior")
 
 
 def estimate_file(
@@ -166,11 +167,17 @@ def estimate_file(
     from rotsim.dataset import load_map
 
     src, out = Path(source), Path(out_csv)
-    if method not in ("morph", "cfar"):
-        raise ValueError(f"method is {method!r}, expected 'morph' or 'cfar'")
+    if method not in METHODS:
+        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if not src.is_file():
         raise FileNotFoundError(f"input {str(src)!r} does not exist")
     suffix = src.suffix.lower()
+    if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior"):
+        raise ValueError(
+            f"--method {method} fits the physics model to a numeric map (.nc) with its radar "
+            f"configuration; {src.name} is an image, whose processing and colour scale the "
+            "model does not know: run morph or cfar on it"
+        )
     if suffix in IMAGE_SUFFIXES:
         if range_extent is None or angle_extent is None:
             raise ValueError(
@@ -198,6 +205,10 @@ def estimate_file(
             from estimators.morph import detect_map
 
             det = detect_map(ds, known_count=known_count)
+        elif method in ("fit", "posterior"):
+            from estimators.refine import detect_refined
+
+            det = detect_refined(ds, method=method)
         else:
             from estimators.cfar import detect_cfar
 

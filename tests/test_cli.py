@@ -58,3 +58,34 @@ def test_process_rejects_partial_frames_and_writes_nothing(tmp_path, capsys):
     assert "empty" in capsys.readouterr().err
     assert main(["process", str(tmp_path / "none.bin"), "--out", str(tmp_path / "m.nc")]) == 2
     assert not (tmp_path / "m.nc").exists()
+
+
+def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from rotsim.dataset import save_map
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_fit import TRUTH, model_map
+
+    ds, _ = model_map(seed=31)
+    save_map(ds, tmp_path / "m.nc")
+    out = tmp_path / "det.csv"
+    assert main(["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--out", str(out)]) == 0
+    det = pd.read_csv(out)
+    for col in ("range_m", "angle_deg", "range_sd", "angle_sd", "range_lo", "angle_hi", "fit_ok"):
+        assert col in det.columns, col
+    assert (tmp_path / "det.png").is_file()
+    # starting from the detectors alone, every target is found where it is
+    for r, a, _ in TRUTH:
+        near = (abs(det["range_m"] - r) < 0.1) & (abs(det["angle_deg"] - a) < 2.0)
+        assert near.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
+    # an image cannot be fitted: the error says why and what to run instead
+    img = tmp_path / "fig.png"
+    img.write_bytes(b"\x89PNG\r\n")
+    assert main(["estimate", str(img), "--method", "fit", "--out", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "is an image" in err and "morph or cfar" in err and "Traceback" not in err

@@ -1,0 +1,147 @@
+"""The sweep's edges: targets at 0, 2, 5, 10 deg and mirrored at 180, 178, 175, 170 deg.
+
+    python -m experiments.edges [--seeds 6] [--out results/edges] [--range 9.1] [--rcs -8.1]
+
+Where the paper's estimates are worst: the beam of a target at 0 or 180 deg is cut in half by
+the sweep, so a centroid is pulled inwards. Each seed makes four maps (0 and 180 deg in one, 2
+and 178 in the next, ...) with the paper's configuration in ``reference`` mode, by the
+map-domain model: the expected map (:mod:`rotsim.expected`) plus Gaussian noise of its own
+variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), rx)``. Morph
+(:func:`estimators.morph.detect_map`), the fit and the posterior run on every map; the truth is
+the targets' slant range and azimuth. Writes ``edges.csv`` (a row per seed, target and method)
+and ``summary.csv`` (per angle and method: bias, SD, mean 90% interval width and coverage, and
+the Cramer-Rao bound), and prints the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from pathlib import Path
+
+import jax
+import numpy as np
+import pandas as pd
+
+from estimators import crb
+from estimators.morph import detect_map
+from estimators.posterior import ChainTooShortWarning
+from estimators.refine import detect_refined
+from experiments import metrics
+from rotsim import config as cfgmod
+from rotsim import expected
+from rotsim.atomic import atomic_path
+from rotsim.signal import Radar
+
+PAIRS = ((0.0, 180.0), (2.0, 178.0), (5.0, 175.0), (10.0, 170.0))
+
+
+def run(seeds: int, out: Path, range_m: float, rcs_dbsm: float, posterior: bool = True):
+    radar = Radar()
+    rows = []
+    for seed in range(seeds):
+        for p, pair in enumerate(PAIRS):
+            truth = np.array([[range_m, a, rcs_dbsm] for a in pair])
+            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), seed), p)
+            ds = expected.sample_map(
+                radar,
+                expected.MapTargets(
+                    range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2]
+                ),
+                key,
+            )
+            methods = {"morph": detect_map(ds)}
+            methods["fit"] = detect_refined(ds, method="fit", radar=radar)
+            if posterior:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ChainTooShortWarning)
+                    methods["posterior"] = detect_refined(
+                        ds,
+                        method="posterior",
+                        radar=radar,
+                        key=jax.random.fold_in(key, 99),
+                    )
+            for name, det in methods.items():
+                est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
+                if name == "morph":
+                    # morph reads the authors' axes: back to physical range and angle
+                    est = _labels_to_physical(ds, est)
+                pairs, _, _ = metrics.match(truth[:, :2], est, gate_m=3.0, gate_deg=20.0)
+                got = dict(pairs)
+                for i, a in enumerate(pair):
+                    j = got.get(i)
+                    row = {"seed": seed, "angle": a, "method": name, "matched": j is not None}
+                    if j is not None:
+                        row["range_err"] = est[j, 0] - truth[i, 0]
+                        row["angle_err"] = est[j, 1] - truth[i, 1]
+                        if "angle_lo" in det.columns:
+                            lo, hi = det["angle_lo"].iloc[j], det["angle_hi"].iloc[j]
+                            row["angle_width"] = hi - lo
+                            row["angle_covered"] = bool(lo <= truth[i, 1] <= hi)
+                            rlo, rhi = det["range_lo"].iloc[j], det["range_hi"].iloc[j]
+                            row["range_width"] = rhi - rlo
+                            row["range_covered"] = bool(rlo <= truth[i, 0] <= rhi)
+                    rows.append(row)
+    df = pd.DataFrame(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "edges.csv") as tmp:
+        df.to_csv(tmp, index=False)
+    bound = {}
+    for pair in PAIRS:
+        b = crb.cramer_rao(
+            radar,
+            expected.MapTargets(
+                range_m=[range_m, range_m], angle_deg=list(pair), rcs_dbsm=[rcs_dbsm, rcs_dbsm]
+            ),
+        )
+        for i, a in enumerate(pair):
+            bound[a] = (float(b["range_m"][i]), float(b["angle_deg"][i]))
+    summary = []
+    for key, g in df.groupby(["angle", "method"]):
+        a, name = key  # type: ignore[misc]
+        m = g[g["matched"]]
+        summary.append(
+            {
+                "angle": a,
+                "method": name,
+                "matched": f"{len(m)}/{len(g)}",
+                "angle_bias": m["angle_err"].mean(),
+                "angle_sd": m["angle_err"].std(ddof=1),
+                "range_bias": m["range_err"].mean(),
+                "range_sd": m["range_err"].std(ddof=1),
+                "angle_width90": m["angle_width"].mean() if "angle_width" in m else np.nan,
+                "angle_coverage": m["angle_covered"].mean() if "angle_covered" in m else np.nan,
+                "crb_angle_sd": bound[a][1],
+                "crb_range_sd": bound[a][0],
+            }
+        )
+    s = pd.DataFrame(summary)
+    with atomic_path(out / "summary.csv") as tmp:
+        s.to_csv(tmp, index=False, float_format="%.4f")
+    print(s.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return s
+
+
+def _labels_to_physical(ds, est: np.ndarray) -> np.ndarray:
+    cfg = cfgmod.from_dict(__import__("json").loads(ds.attrs["config"])["radar"])
+    pr, pa = expected.physical_axes(cfg, ds.attrs["mode"])
+    b = np.interp(est[:, 0], ds["range_m"].values, np.arange(pr.size))
+    f = np.interp(est[:, 1], ds["angle_deg"].values, np.arange(pa.size))
+    return np.stack(
+        [np.interp(b, np.arange(pr.size), pr), np.interp(f, np.arange(pa.size), pa)], axis=1
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="targets at the sweep's edges over many seeds")
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--out", type=Path, default=Path("results/edges"))
+    ap.add_argument("--range", type=float, default=9.1, dest="range_m")
+    ap.add_argument("--rcs", type=float, default=-8.1, dest="rcs_dbsm")
+    ap.add_argument("--no-posterior", action="store_true")
+    a = ap.parse_args()
+    run(a.seeds, a.out, a.range_m, a.rcs_dbsm, posterior=not a.no_posterior)
+
+
+if __name__ == "__main__":
+    main()

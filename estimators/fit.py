@@ -540,22 +540,7 @@ def fit_map(
     best[~real] = np.concatenate([theta, log_floor[:, None]], axis=1)[~real]
 
     # 3. mismatch variance by moments, new weights, refit every target from its best start
-    th, lf = jnp.asarray(best[:, :3]), jnp.asarray(best[:, 3])
-    mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
-    weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
-    vals, _, _, _ = _local_fits(
-        problem,
-        th,
-        lf,
-        jnp.asarray(best[:, None, :]),
-        win_f,
-        win_b,
-        win_n,
-        wdata,
-        weight,
-        max_steps,
-        tol,
-    )
+    vals, _, _, weight, _ = _refit(problem, best, win_f, win_b, win_n, wdata, real, max_steps, tol)
     best = np.array(vals)[:, 0]
     best[~real] = np.concatenate([theta, log_floor[:, None]], axis=1)[~real]
 
@@ -571,7 +556,7 @@ def fit_map(
         empty.dropped = dropped
         return empty
 
-    # 5. joint fit of the survivors, re-windowed about their fitted positions
+    # 5. final fit of the survivors, re-windowed about their fitted positions
     kept = best[keep]
     m = kept.shape[0]
     size = _bucket(m)
@@ -589,21 +574,8 @@ def fit_map(
     params = np.concatenate([_pad(kept[:, :3], size), np.zeros((size, 1))], axis=1)
     win_n = jnp.asarray(_neighbours(params, real, window_m, window_deg))
     params[:m, 3] = kept[:, 3]
-    th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
-    mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
-    weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
-    vals, _, res, nsteps = _local_fits(
-        problem,
-        th,
-        lf,
-        jnp.asarray(params[:, None, :]),
-        win_f,
-        win_b,
-        win_n,
-        wdata,
-        weight,
-        max_steps,
-        tol,
+    vals, res, nsteps, weight, mismatch = _refit(
+        problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
     )
     value = np.array(vals)[:, 0]
     value[~real] = params[~real]
@@ -755,6 +727,28 @@ def _rcs_grid(problem, theta, log_floor, grid, offsets, win_f, win_b, win_n, dat
     )
 
 
+def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
+    """Mismatch variance by moments and weights at ``params`` (targets, 4), then one solve of
+    every target from there: values, result codes, steps, the weights and the mismatch."""
+    th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
+    mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
+    weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
+    vals, _, res, steps = _local_fits(
+        problem,
+        th,
+        lf,
+        jnp.asarray(params[:, None, :]),
+        win_f,
+        win_b,
+        win_n,
+        wdata,
+        weight,
+        max_steps,
+        tol,
+    )
+    return vals, res, steps, weight, mismatch
+
+
 def _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real) -> jax.Array:
     """Each window's mismatch variance by moments: mean of (data - mean)^2 - var, at least 0.
 
@@ -795,15 +789,4 @@ def _neighbours(theta: np.ndarray, real: np.ndarray, window_m: float, window_deg
         for j in range(1, k):
             if not np.isfinite(d[t, out[t, j]]):
                 out[t, j] = fill if fill is not None else t
-    return out
-
-
-def _multiplicity(win: Windows, real: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """sqrt(1 / times each pixel is in a real window), so overlapping pixels count once."""
-    count = np.zeros(shape)
-    for t in np.flatnonzero(real):
-        count[np.ix_(win.frames[t], win.bins[t])] += 1
-    out = np.zeros(win.data.shape)
-    for t in np.flatnonzero(real):
-        out[t] = 1.0 / np.sqrt(count[np.ix_(win.frames[t], win.bins[t])])
     return out

@@ -562,18 +562,11 @@ def fit_map(
     size = _bucket(m)
     b1 = np.interp(kept[:, 0], phys_r, np.arange(phys_r.size))
     f1 = np.interp(kept[:, 1], phys_a, np.arange(phys_a.size))
-    win = _windows(
-        data,
-        np.concatenate([f1, np.zeros(size - m)]),
-        np.concatenate([b1, np.zeros(size - m)]),
-        hf,
-        hb,
+    params = np.zeros((size, PARAMS))
+    params[:, :3], _, win, win_f, win_b, win_n, wdata, real = _prepare(
+        problem, data, kept[:, :3], f1, b1, hf, hb, window_m, window_deg, mode
     )
-    win_f, win_b, wdata = jnp.asarray(win.frames), jnp.asarray(win.bins), jnp.asarray(win.data)
-    real = np.arange(size) < m
-    params = np.concatenate([_pad(kept[:, :3], size), np.zeros((size, 1))], axis=1)
-    win_n = jnp.asarray(_neighbours(params, real, window_m, window_deg))
-    params[:m, 3] = kept[:, 3]
+    params[:m, 2:] = kept[:, 2:]  # the fitted RCS and floor, not _prepare's starts
     vals, res, nsteps, weight, mismatch = _refit(
         problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
     )

@@ -297,11 +297,9 @@ def sample_posterior(
     dr = float(cfgmod.range_bin(cfg))
     rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
     groups = _groups(win)
-    for gi, members in enumerate(groups):
-        g = len(members)
-        m_idx = np.array(members)
-        weight = np.zeros((g, *win.data.shape[1:]))
-        w_fit = fitmod._all_weights(
+    # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
+    w_fit = np.asarray(
+        fitmod._all_weights(
             problem,
             theta,
             jnp.asarray(params[:, 3]),
@@ -310,8 +308,12 @@ def sample_posterior(
             jnp.asarray(win_n_all),
             jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)])),
         )
+    )
+    for members in groups:
+        g = len(members)
+        m_idx = np.array(members)
         mult = _overlap(win, m_idx, data.shape)
-        weight = np.asarray(w_fit)[m_idx] * mult
+        weight = w_fit[m_idx] * mult
         r_lo = np.array([win.bins[i, 0] for i in members]) * dr
         lo = np.stack(
             [
@@ -390,7 +392,6 @@ def sample_posterior(
                     },
                 )
             )
-        del gi
     rows.sort(key=lambda r: r[0])
     table = pd.DataFrame([r for _, r in rows], columns=POSTERIOR_COLUMNS)
     return PosteriorSolution(table=table, samples=samples, groups=groups)

@@ -177,13 +177,28 @@ class _Problem(eqx.Module):
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
         ``nb`` (the window's own target and its nearest neighbours)."""
-        m = expected.expected_map(
+        return self.from_power(self.window_power(theta[nb], frames, bins), log_floor, bins)
+
+    def window_power(self, theta, frames, bins, leakage=True):
+        """Signal power of targets ``theta`` (rows of range, angle, RCS) in one window."""
+        return expected.signal_power(
             self.radar,
-            _targets(theta[nb]),
+            _targets(theta),
+            mode=self.mode,
+            window_name=self.window_name,
+            frames=frames,
+            bins=bins,
+            leakage=leakage,
+        )
+
+    def from_power(self, power, log_floor, bins):
+        """Mean and variance of the receivers' mean map from a window's signal power."""
+        m = expected.map_from_power(
+            self.radar,
+            power,
             mode=self.mode,
             window_name=self.window_name,
             floor_scale=jnp.exp(log_floor),
-            frames=frames,
             bins=bins,
         )
         return m.mean, m.variance / self.rx

@@ -7,8 +7,14 @@ jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every w
 - Likelihood: the fit's weighted residuals (the model's own variance plus the window's mismatch
   variance, held at the fit) over the target's window, Gaussian.
 - Groups: a target is sampled in its own window with its neighbours held at the fit; targets
-  whose windows overlap are sampled jointly over the union of their windows (pixels in two
-  windows counted once).
+  whose windows overlap *and* whose parameters are correlated are sampled jointly over the
+  union of their windows (pixels in two windows counted once). Correlated: the pair's
+  Gauss-Newton covariance (the pair's block of the Fisher information of the union of all
+  windows, other targets held) has a correlation of at least :data:`COUPLING_RHO` between a
+  range or angle of one and a range, angle or RCS of the other. Holding a neighbour with
+  correlation rho narrows a target's conditional SD by ``1 - sqrt(1 - rho^2)``, 2% at 0.2;
+  overlap alone chained a Table 2 case's 10 targets spread over 200 degrees into one group of
+  40 parameters (tau 237 steps, 270 s of sampling against a few seconds per target).
 - Priors, uniform: range over the window; angle over the sweep widened by one beamwidth on each
   side (a target just outside the swept field of view is still seen through the beam); RCS over
   [-80, 80] dBsm; log floor over [-10, 10].
@@ -69,6 +75,7 @@ RCS_PRIOR_DB = (-80.0, 80.0)
 # stretch move (12 parameters, 26 walkers)
 MOVES = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
 FLOOR_PRIOR = (-10.0, 10.0)
+COUPLING_RHO = 0.2
 
 
 class ChainTooShortWarning(UserWarning):
@@ -115,11 +122,16 @@ def run_emcee(
     steps: int,
     burn: int,
     seed: int,
+    min_steps: int | None = None,
+    check_every: int = 250,
 ) -> Chain:
     """Run emcee's ensemble sampler on a vectorised ``log_prob`` from walkers ``p0``.
 
-    ``log_prob`` maps (walkers, ndim) to (walkers,). Warns :class:`ChainTooShortWarning` when
-    the kept chain is under 50 autocorrelation times.
+    ``log_prob`` maps (walkers, ndim) to (walkers,). With ``min_steps`` the run stops early:
+    after ``min_steps`` and then every ``check_every`` steps it stops once the kept chain
+    (after ``burn``) is 50 autocorrelation times long, and at ``steps`` at the latest (the
+    stopping steps depend only on the chain, so a seed still gives the same samples). Warns
+    :class:`ChainTooShortWarning` when the kept chain is under 50 autocorrelation times.
     """
     p0 = np.asarray(p0, dtype=float)
     if p0.ndim != 2 or p0.shape[0] < 2 * p0.shape[1]:
@@ -128,6 +140,10 @@ def run_emcee(
         )
     if not 0 <= burn < steps:
         raise ValueError(f"burn is {burn}, expected 0 <= burn < steps ({steps})")
+    if min_steps is not None and not burn < min_steps <= steps:
+        raise ValueError(
+            f"min_steps is {min_steps}, expected burn ({burn}) < min_steps <= steps ({steps})"
+        )
     walkers, ndim = p0.shape
     sampler = emcee.EnsembleSampler(
         walkers,
@@ -137,10 +153,23 @@ def run_emcee(
         moves=MOVES,
     )
     sampler.random_state = np.random.RandomState(seed).get_state()
-    sampler.run_mcmc(p0, steps, progress=False)
-    chain = np.asarray(sampler.get_chain(discard=burn))  # (steps - burn, walkers, ndim)
-    tau = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True, tol=0), dtype=float)
-    kept = steps - burn
+
+    def tau_of(chain):
+        # a parameter whose walkers have not moved has no finite tau: not converged
+        t = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True, tol=0), dtype=float)
+        return np.where(np.isfinite(t), t, np.inf)
+
+    done = min_steps if min_steps is not None else steps
+    state = sampler.run_mcmc(p0, done, progress=False)
+    chain = np.asarray(sampler.get_chain(discard=burn))  # (done - burn, walkers, ndim)
+    tau = tau_of(chain)
+    while done < steps and chain.shape[0] < 50 * np.max(tau):
+        more = min(check_every, steps - done)
+        state = sampler.run_mcmc(state, more, progress=False)
+        done += more
+        chain = np.asarray(sampler.get_chain(discard=burn))
+        tau = tau_of(chain)
+    kept = done - burn
     short = bool(kept < 50 * np.max(tau))
     if short:
         warnings.warn(
@@ -172,11 +201,10 @@ class PosteriorSolution:
 
 class _GroupPosterior(eqx.Module):
     problem: fitmod._Problem
-    theta: jax.Array  # all targets' fitted (range, angle, rcs), neighbours held here
-    members: jax.Array  # (G,) indices into theta
+    held: jax.Array  # (G, wf, wb) signal power of the held neighbours and the leakage
+    mask: jax.Array  # (G, G) whether member m is in window g's model (its neighbour list)
     win_f: jax.Array
     win_b: jax.Array
-    win_n: jax.Array
     data: jax.Array
     weight: jax.Array  # includes the overlap multiplicity
     lo: jax.Array  # (G, 4) prior box
@@ -185,13 +213,14 @@ class _GroupPosterior(eqx.Module):
     def __call__(self, p):
         """log posterior of one walker's parameters p (G * 4,)."""
         q = p.reshape(-1, fitmod.PARAMS)
-        th = self.theta.at[self.members].set(q[:, :3])
         inside = jnp.all((q >= self.lo) & (q <= self.hi))
 
         def one(g):
-            mean, _ = self.problem.window_model(
-                th, q[g, 3], self.win_f[g], self.win_b[g], self.win_n[g]
+            own = q[:, :3].at[:, 2].set(jnp.where(self.mask[g], q[:, 2], fitmod.DEAD_RCS_DB))
+            power = self.held[g] + self.problem.window_power(
+                own, self.win_f[g], self.win_b[g], leakage=False
             )
+            mean, _ = self.problem.from_power(power, q[g, 3], self.win_b[g])
             return jnp.sum(((self.data[g] - mean) * self.weight[g]) ** 2)
 
         chi2 = jnp.sum(jax.vmap(one)(jnp.arange(q.shape[0])))
@@ -199,12 +228,71 @@ class _GroupPosterior(eqx.Module):
 
 
 @eqx.filter_jit
+def _held_power(problem, theta, members, win_f, win_b, win_n):
+    """Per window of a group: the power of its neighbours other than the group's members (held
+    at the fit) plus the leakage; scatterers add in power, so this is computed once."""
+    held = theta.at[members, 2].set(fitmod.DEAD_RCS_DB)
+    return jax.vmap(lambda f, b, nb: problem.window_power(held[nb], f, b))(win_f, win_b, win_n)
+
+
+@eqx.filter_jit
 def _vector_log_prob(post: _GroupPosterior, p):
     return jax.vmap(post)(p)
 
 
-def _groups(win: fitmod.Windows) -> list[list[int]]:
-    """Targets whose windows overlap, transitively: connected components."""
+@eqx.filter_jit
+def _window_jacobians(problem, theta, log_floor, win_f, win_b, win_n, weight):
+    """Per window: d(weighted mean)/d(neighbours' range, angle, RCS) and d/d(its log floor)."""
+
+    def one(t):
+        nb = win_n[t]
+
+        def model(x, lf):
+            th = theta.at[nb].add(x)  # duplicates in nb are masked by the caller
+            mean, _ = problem.window_model(th, lf, win_f[t], win_b[t], nb)
+            return (mean * weight[t]).ravel()
+
+        x0 = jnp.zeros((nb.shape[0], 3), theta.dtype)
+        jx = jax.jacfwd(model, argnums=0)(x0, log_floor[t])
+        jf = jax.jacfwd(model, argnums=1)(x0, log_floor[t])
+        return jx, jf
+
+    return jax.vmap(one)(jnp.arange(theta.shape[0]))
+
+
+def _fisher(jx: np.ndarray, jf: np.ndarray, win_n: np.ndarray, n: int) -> np.ndarray:
+    """Fisher information of all real targets' (range, angle, rcs) and the windows' floors,
+    from the per-window Jacobians (already weighted by 1/SD and the overlap multiplicity)."""
+    fisher = np.zeros((4 * n, 4 * n))
+    for t in range(n):
+        cols, idx = [], []
+        seen: set[int] = set()
+        for k, j in enumerate(win_n[t]):
+            j = int(j)
+            if j < n and j not in seen:
+                seen.add(j)
+                cols.append(jx[t][:, k, :])
+                idx.extend([3 * j, 3 * j + 1, 3 * j + 2])
+        cols.append(jf[t][:, None])
+        idx.append(3 * n + t)
+        jac = np.concatenate(cols, axis=1)
+        fisher[np.ix_(idx, idx)] += jac.T @ jac
+    return fisher
+
+
+def _coupled(fisher: np.ndarray, i: int, j: int, n: int) -> float:
+    """Largest |correlation| between a range/angle of one target and a range/angle/RCS of the
+    other, from the pair's block of the Fisher information (the others held)."""
+    idx = [3 * i, 3 * i + 1, 3 * i + 2, 3 * n + i, 3 * j, 3 * j + 1, 3 * j + 2, 3 * n + j]
+    cov = np.linalg.pinv(fisher[np.ix_(idx, idx)])
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    rho = np.abs(cov / np.outer(sd, sd))
+    return float(max(rho[np.ix_([0, 1], [4, 5, 6])].max(), rho[np.ix_([4, 5], [0, 1, 2])].max()))
+
+
+def _groups(win: fitmod.Windows, fisher: np.ndarray | None = None) -> list[list[int]]:
+    """Targets whose windows overlap (and, given ``fisher``, whose parameters are correlated
+    by at least :data:`COUPLING_RHO`), transitively: connected components."""
     n = win.frames.shape[0]
     parent = list(range(n))
 
@@ -221,6 +309,8 @@ def _groups(win: fitmod.Windows) -> list[list[int]]:
             )
             overlap_b = win.bins[i, 0] <= win.bins[j, -1] and win.bins[j, 0] <= win.bins[i, -1]
             if overlap_f and overlap_b:
+                if fisher is not None and _coupled(fisher, i, j, n) < COUPLING_RHO:
+                    continue
                 parent[find(i)] = find(j)
     out: dict[int, list[int]] = {}
     for i in range(n):
@@ -240,7 +330,8 @@ def sample_posterior(
     radar: Radar | None = None,
     walkers: int = 16,
     steps: int = 2500,
-    burn: int = 400,
+    burn: int = 300,
+    min_steps: int = 1000,
     key: jax.Array | None = None,
     window_m: float = 0.8,
     window_deg: float = 20.0,
@@ -253,8 +344,10 @@ def sample_posterior(
         The map the solution was fitted to.
     solution : FitSolution
         From :func:`estimators.fit.fit_map` on ``ds`` (same ``radar``).
-    walkers, steps, burn : int
-        emcee walkers per parameter group of 4, steps per walker, steps discarded.
+    walkers, steps, burn, min_steps : int
+        emcee walkers per parameter group of 4; at most ``steps`` per walker, stopping from
+        ``min_steps`` on once the kept chain is 50 autocorrelation times long
+        (:func:`run_emcee`); ``burn`` steps discarded.
     key : jax.random key, optional
         Seeds the walkers and emcee (default ``jax.random.key(0)``).
     window_m, window_deg : float
@@ -296,19 +389,33 @@ def sample_posterior(
     fov_hi = float(cfg.start_deg) + float(cfg.fov_deg) + _beamwidth_deg(radar)
     dr = float(cfgmod.range_bin(cfg))
     rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
-    groups = _groups(win)
+    win_f_pad = jnp.asarray(_pad_idx(win.frames, size))
+    win_b_pad = jnp.asarray(_pad_idx(win.bins, size))
     # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
     w_fit = np.asarray(
         fitmod._all_weights(
             problem,
             theta,
             jnp.asarray(params[:, 3]),
-            jnp.asarray(_pad_idx(win.frames, size)),
-            jnp.asarray(_pad_idx(win.bins, size)),
+            win_f_pad,
+            win_b_pad,
             jnp.asarray(win_n_all),
             jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)])),
         )
     )
+    mult_all = np.ones_like(w_fit)
+    mult_all[:n] = _overlap(win, np.arange(n), data.shape)
+    jx, jf = _window_jacobians(
+        problem,
+        theta,
+        jnp.asarray(params[:, 3]),
+        win_f_pad,
+        win_b_pad,
+        jnp.asarray(win_n_all),
+        jnp.asarray(w_fit * mult_all),
+    )
+    fisher = _fisher(np.asarray(jx, dtype=float), np.asarray(jf, dtype=float), win_n_all, n)
+    groups = _groups(win, fisher)
     for members in groups:
         g = len(members)
         m_idx = np.array(members)
@@ -334,13 +441,15 @@ def sample_posterior(
             ],
             1,
         )
+        win_f, win_b = jnp.asarray(win.frames[m_idx]), jnp.asarray(win.bins[m_idx])
         post = _GroupPosterior(
             problem=problem,
-            theta=theta,
-            members=jnp.asarray(m_idx),
-            win_f=jnp.asarray(win.frames[m_idx]),
-            win_b=jnp.asarray(win.bins[m_idx]),
-            win_n=jnp.asarray(win_n_all[m_idx]),
+            held=_held_power(
+                problem, theta, jnp.asarray(m_idx), win_f, win_b, jnp.asarray(win_n_all[m_idx])
+            ),
+            mask=jnp.asarray((win_n_all[m_idx][:, :, None] == m_idx[None, None, :]).any(1)),
+            win_f=win_f,
+            win_b=win_b,
             data=jnp.asarray(win.data[m_idx]),
             weight=jnp.asarray(weight),
             lo=jnp.asarray(lo),
@@ -363,6 +472,7 @@ def sample_posterior(
             steps=steps,
             burn=burn,
             seed=seed,
+            min_steps=min_steps,
         )
         for j, t in enumerate(members):
             s = chain.samples[:, j * fitmod.PARAMS : (j + 1) * fitmod.PARAMS]

@@ -262,19 +262,68 @@ def expected_map(
     >>> m.mean.shape
     (40, 138)
     """
+    signal = signal_power(
+        radar, targets, mode=mode, window_name=window_name, quad=quad, frames=frames, bins=bins
+    )
+    return map_from_power(
+        radar, signal, mode=mode, window_name=window_name, floor_scale=floor_scale, bins=bins
+    )
+
+
+def _map_bins(cfg: RadarConfig, mode: str, bins: Array | None) -> tuple[Array, Array]:
+    """The mode's map indices and the FFT bins they hold (reference and magnitude keep true
+    bins 1 .. keep)."""
+    keep = min(maps.REFERENCE_KEEP, cfg.samples)
+    index = jnp.arange(cfg.samples if mode == "calibrated" else keep) if bins is None else bins
+    return index, (index if mode == "calibrated" else (index + 1) % cfg.samples)
+
+
+def signal_power(
+    radar: Radar,
+    targets: MapTargets,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    quad: int = 1,
+    frames: Array | None = None,
+    bins: Array | None = None,
+    leakage: bool = True,
+) -> Float[Array, "frames bins"]:
+    """Mean signal power ``E|s|^2`` per pixel of ``mode``'s map (FFT counts^2, before the
+    noise and the mode's magnitude), the targets' and, with ``leakage``, the leakage tone's.
+
+    Scatterers add in power, so targets held fixed (a posterior's neighbours) can be computed
+    once and added to the power of those that vary (see :func:`map_from_power`)."""
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
-    keep = min(maps.REFERENCE_KEEP, cfg.samples)
-    index = jnp.arange(cfg.samples if mode == "calibrated" else keep) if bins is None else bins
-    # the FFT bins the mode's map holds: reference and magnitude keep true bins 1 .. keep
-    fft_bins = index if mode == "calibrated" else (index + 1) % cfg.samples
+    _, fft_bins = _map_bins(cfg, mode, bins)
     times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     scat = scatterers(cfg, targets, quad)
     e = echomod.echoes(cfg, radar.beam, scat, times)
     signal = tone_power(cfg, e.amplitude, e.delay_s, win, fft_bins)  # (frames, bins)
-    signal = signal + leakage_power(radar, win)[fft_bins][None, :]  # its sidelobes reach every bin
+    if leakage:  # its sidelobes reach every bin
+        signal = signal + leakage_power(radar, win)[fft_bins][None, :]
+    return signal
+
+
+def map_from_power(
+    radar: Radar,
+    signal: Float[Array, "frames bins"],
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    floor_scale: Array | float = 1.0,
+    bins: Array | None = None,
+) -> ExpectedMap:
+    """The expected map and its variance from the signal power of :func:`signal_power`
+    (leakage included) and the noise floor times ``floor_scale``."""
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    index, fft_bins = _map_bins(cfg, mode, bins)
     wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
     sigma2 = floor_scale * wsum2 * noise_floor(radar)[fft_bins]  # E|FFT(noise)|^2 per bin
     chirps = cfg.chirps

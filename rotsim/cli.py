@@ -13,6 +13,7 @@ traceback. JAX's persistent compilation cache (``$ROTSIM_JAX_CACHE``, default
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tomllib
@@ -61,8 +62,34 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, type=Path, help="output map.nc")
     c.add_argument("--frames", type=_positive, help="frames of the sweep (default: the file's)")
     c.add_argument("--mode", choices=("reference", "calibrated", "magnitude"), default="reference")
-    c.add_argument("--layout", choices=("4lane", "2lane"), default="4lane")
-    c.add_argument("--config", type=Path, help="TOML with a [radar] table (or plain fields)")
+    c.add_argument(
+        "--layout",
+        choices=("4lane", "2lane"),
+        default=None,
+        help="word order without --setup (default 4lane); a set-up gives its own",
+    )
+    c.add_argument(
+        "--setup",
+        type=Path,
+        help="mmWave Studio JSON export (*.mmwave.json): chirp, frame, channels and word format",
+    )
+    c.add_argument("--dca-config", type=Path, help="the DCA1000 cf.json, checked against --setup")
+    c.add_argument(
+        "--packets",
+        action="store_true",
+        help="the files keep DCA1000 packet headers: lost packets are zero-filled and reported",
+    )
+    c.add_argument(
+        "--packet-bytes",
+        type=_positive,
+        default=1456,
+        help="data bytes per packet with --packets (DCA1000: 1456)",
+    )
+    c.add_argument(
+        "--config",
+        type=Path,
+        help="TOML with a [radar] table (or plain fields); with --setup, what it lacks (rotor)",
+    )
     c.add_argument("--db", action="store_true", help="store the map in dB")
     c.add_argument("--chunk", type=_positive, default=25, help="frames per chunk (memory)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -212,6 +239,10 @@ def _process(args: argparse.Namespace) -> int:
             raise ConfigError(f"{args.config}: not valid TOML: {exc}") from exc
         cfg = cfgmod.from_dict(data.get("radar", data), base=cfg)
     paths = [str(p) for p in args.capture]
+    if args.setup is not None:
+        return _process_setup(args, cfg, paths)
+    if args.dca_config is not None or args.packets:
+        raise ConfigError("--dca-config and --packets need --setup (the set-up file)")
     if args.frames:
         cfg = cfgmod.replace(cfg, frames=args.frames)
     else:
@@ -224,7 +255,7 @@ def _process(args: argparse.Namespace) -> int:
     ds = process_capture(
         list(paths) if len(paths) > 1 else paths[0],
         cfg,
-        layout=args.layout,
+        layout=args.layout or "4lane",
         mode=args.mode,
         db=args.db,
         frames=args.frames,
@@ -232,6 +263,34 @@ def _process(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     save_map(ds, args.out)
+    print(f"map: {args.out}")
+    return 0
+
+
+def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
+    from rotsim.dataset import save_map
+    from rotsim.io.setup import read_setup
+    from rotsim.pipeline import process_setup_capture
+
+    if args.layout is not None:
+        raise ConfigError("--layout and --setup: the set-up's laneEn gives the layout; drop one")
+    setup = read_setup(args.setup, dca_config=args.dca_config)
+    ds = process_setup_capture(
+        paths if len(paths) > 1 else paths[0],
+        setup,
+        cfg,
+        mode=args.mode,
+        db=args.db,
+        frames=args.frames,
+        chunk=args.chunk,
+        progress=not args.quiet,
+        packets=args.packets,
+        packet_bytes=args.packet_bytes,
+    )
+    save_map(ds, args.out)
+    packets = json.loads(ds.attrs["config"]).get("packets")
+    if packets:
+        print(f"packets: {packets}")
     print(f"map: {args.out}")
     return 0
 

@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -20,6 +22,8 @@ from rotsim import maps, signal
 from rotsim.atomic import atomic_path, write_text
 from rotsim.dataset import save_map
 from rotsim.io import dca1000
+from rotsim.io.packets import HEADER_BYTES, PACKET_BYTES, DroppedPacketsWarning, read_packets
+from rotsim.io.setup import CaptureSetup, decode_words, write_setup
 from rotsim.render import render_figure
 from rotsim.scene import Scene, truth_toml
 from rotsim.targets import scene_scatterers
@@ -90,6 +94,12 @@ def simulate_scene(
     try:
         if write_bin:
             paths["bin"] = dca1000.write_capture(out / "adc_data.bin", stream(), layout=layout)  # type: ignore[arg-type]
+            # the set-up a real capture would come with: `rotsim process --setup` reads it
+            lanes = 4 if layout == "4lane" else 2
+            try:
+                paths["setup"] = write_setup(out / "adc_data.mmwave.json", cfg, lanes=lanes)
+            except ValueError as exc:
+                warnings.warn(f"no mmWave Studio set-up written: {exc}", stacklevel=2)
         else:
             for _ in stream():
                 pass
@@ -144,6 +154,96 @@ def process_capture(
             acc.add_words(start, cap.read_words(start, stop), layout)
             bar.update(stop - start)
     return acc.finish(db=db, extra_attrs={"capture": [str(p) for p in cap.paths], "layout": layout})
+
+
+def process_setup_capture(
+    paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    setup: CaptureSetup,
+    base: cfgmod.RadarConfig | None = None,
+    *,
+    mode: str = "reference",
+    db: bool = False,
+    frames: int | None = None,
+    chunk: int = 25,
+    progress: bool = False,
+    packets: bool = False,
+    packet_bytes: int = PACKET_BYTES,
+) -> xr.Dataset:
+    """The map of a capture described by a mmWave Studio set-up (:mod:`rotsim.io.setup`).
+
+    ``base`` gives what the set-up does not hold (the rotor: field of view, start angle,
+    direction; antenna gains). ``packets``: the files are packet recordings with DCA1000
+    headers (:mod:`rotsim.io.packets`); dropped packets are zero-filled and reported in the
+    map's ``packets`` attribute. The capture must hold whole frames, and exactly ``numFrames``
+    of them when the set-up gives a number (``frames`` reads the first ones only).
+    """
+    files = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
+    if not files:
+        raise dca1000.CaptureError("no capture files given")
+    fb = setup.frame_nbytes
+    what = (
+        f"chirps {setup.chirps} x rx {setup.rx} x samples {setup.samples} x "
+        f"{4 if setup.complex_adc else 2} bytes = {fb} bytes per frame"
+    )
+    extra: dict[str, Any] = {"capture": [str(p) for p in files], "setup": setup.source}
+    if packets:
+        total = setup.frames * fb if setup.frames else None
+        stream, report = read_packets(files, packet_bytes=packet_bytes, total_bytes=total)
+        extra["packets"] = str(report)
+        if report.dropped:
+            warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
+
+        def read(lo: int, hi: int) -> np.ndarray:
+            return stream[lo:hi]
+
+        size = stream.size
+    else:
+        for p in files:
+            if not Path(p).is_file():
+                raise FileNotFoundError(f"capture file {str(p)!r} does not exist")
+        mm = [np.memmap(p, dtype=np.uint8, mode="r") for p in files]
+        starts = list(np.cumsum([0] + [m.size for m in mm[:-1]]))
+
+        def read(lo: int, hi: int) -> np.ndarray:
+            return dca1000.read_span(mm, starts, lo, hi)
+
+        size = sum(m.size for m in mm)
+    whole, rem = divmod(size, fb)
+    if rem or whole == 0:
+        hint = ""
+        if not packets and size > HEADER_BYTES and _looks_like_packets(read(0, HEADER_BYTES)):
+            hint = "; it starts like a packet recording with DCA1000 headers: try --packets"
+        raise dca1000.CaptureError(
+            f"the capture holds {size} bytes, not a whole number of frames ({what}): "
+            f"{whole} frames and {rem} bytes over{hint}"
+        )
+    if setup.frames is not None and whole != setup.frames:
+        raise dca1000.CaptureError(
+            f"the set-up's rlFrameCfg_t.numFrames is {setup.frames} but the capture holds "
+            f"{whole} frames ({what}): a capture cut short, or the wrong set-up"
+        )
+    n = whole if frames is None else frames
+    if n > whole:
+        raise dca1000.CaptureError(f"frames is {n}, but the capture holds {whole} frames")
+    cfg = setup.radar_config(base, frames=n)
+    acc = maps.MapAccumulator(cfg, mode=mode)
+    with _progress(n, progress, "process") as bar:
+        for start in range(0, n, chunk):
+            stop = min(start + chunk, n)
+            words = np.frombuffer(read(start * fb, stop * fb).tobytes(), dtype="<i2")
+            acc.add(start, decode_words(words, setup))
+            bar.update(stop - start)
+    return acc.finish(db=db, extra_attrs=extra)
+
+
+def _looks_like_packets(head: np.ndarray) -> bool:
+    """A DCA1000 packet header at the start: sequence 1 and byte count 0."""
+    b = bytes(head)
+    return (
+        len(b) >= HEADER_BYTES
+        and int.from_bytes(b[:4], "little") == 1
+        and not any(b[4:HEADER_BYTES])
+    )
 
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")

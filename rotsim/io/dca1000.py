@@ -48,6 +48,7 @@ __all__ = [
     "encode",
     "frame_nbytes",
     "open_capture",
+    "read_span",
     "write_capture",
 ]
 
@@ -484,17 +485,7 @@ class Capture:
 
     def _bytes(self, lo: int, hi: int) -> NDArray[np.uint8]:
         """Bytes ``[lo, hi)`` of the concatenated stream."""
-        pieces: list[NDArray[np.uint8]] = []
-        k = bisect.bisect_right(self._starts, lo) - 1
-        while lo < hi:
-            m = self._maps[k]
-            base = self._starts[k]
-            a = lo - base
-            b = min(hi - base, int(m.size))
-            pieces.append(m[a:b])
-            lo = base + b
-            k += 1
-        return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+        return read_span(self._maps, self._starts, lo, hi)
 
     def read(self, start: int = 0, stop: int | None = None) -> NDArray[np.complex64]:
         """Read frames ``start:stop`` (slice semantics: negative indices count from the end,
@@ -563,6 +554,26 @@ class Capture:
             raise ValueError("capture is closed")
         for start in range(0, self.frames, n):
             yield start, self.read(start, min(start + n, self.frames))
+
+
+def read_span(
+    maps: Sequence[NDArray[np.uint8]], starts: Sequence[int], lo: int, hi: int
+) -> NDArray[np.uint8]:
+    """Bytes ``[lo, hi)`` of byte arrays ``maps`` read as one stream (``starts``: each one's
+    offset in it), e.g. the memory maps of a split capture's files."""
+    pieces: list[NDArray[np.uint8]] = []
+    k = bisect.bisect_right(list(starts), lo) - 1
+    while lo < hi:
+        m = maps[k]
+        base = starts[k]
+        a = lo - base
+        b = min(hi - base, int(m.size))
+        pieces.append(m[a:b])
+        lo = base + b
+        k += 1
+    if not pieces:
+        return np.empty(0, dtype=np.uint8)
+    return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
 
 
 def _file_size(p: Path) -> int:

@@ -1,0 +1,575 @@
+"""Capture set-ups: TI mmWave Studio's JSON export (``*.mmwave.json``) and the DCA1000 ``cf.json``.
+
+A DCA1000 capture holds only words; what they mean is in the set-up the device ran. From the
+mmWave Studio export :func:`read_setup` takes, for the first device:
+
+- the chirp, from ``rfConfig.rlProfiles[0].rlProfileCfg_t``: ``startFreqConst_GHz``,
+  ``freqSlopeConst_MHz_usec``, ``idleTimeConst_usec``, ``adcStartTimeConst_usec``,
+  ``rampEndTime_usec``, ``numAdcSamples``, ``digOutSampleRate`` (ksps), ``hpfCornerFreq1/2``
+  (codes 0-3: 175/235/350/700 kHz and 350/700/1400/2800 kHz) and ``rxGain_dB`` (its low six
+  bits: the gain in dB);
+- the frame, from ``rfConfig.rlFrameCfg_t``: ``chirpStartIdx``, ``chirpEndIdx``, ``numLoops``
+  (chirps per frame = loops x chirps per loop), ``numFrames`` (0: until stopped, then the
+  file's size decides) and ``framePeriodicity_msec``;
+- the channels, from ``rfConfig.rlChanCfg_t``: ``rxChannelEn`` and ``txChannelEn`` bit masks;
+- the words, from ``rawDataCaptureConfig``: ``rlDevDataFmtCfg_t.iqSwapSel`` (0: I first),
+  ``chInterleave`` (1: non-interleaved, the only order the DCA1000's LVDS lanes carry),
+  ``adcFmt`` (0: real, 1: complex), ``adcBits`` (0/1/2: 12/14/16 bits) and
+  ``rlDevLaneEnable_t.laneEn`` (0x3: 2 lanes, the xWR16xx/18xx layout; 0xF: 4 lanes, one
+  receiver per lane, the AWR1243/2243 layout).
+
+The DCA1000's own ``cf.json`` (optional) is checked against it: ``lvdsMode`` (1: 4 lanes,
+2: 2 lanes) and ``dataFormatMode`` (1/2/3: 12/14/16 bits) must agree, ``maxRecFileSize_MB``
+says the capture may be split over ``*_Raw_0.bin``, ``*_Raw_1.bin``, ... A field that is
+missing, of the wrong type or inconsistent is an error naming it (its path in the file), the
+value found and what was expected.
+
+Words to samples (:func:`decode_words`): 12- and 14-bit words are sign-extended from their low
+bits (the DCA1000 stores them unsigned in an int16, as TI's ``readDCA1000.m`` reads them);
+``iqSwapSel = 1`` swaps I and Q; real ADC data are read in the same lane order with one word
+per sample and turned into the analytic signal (an FFT over the samples with the negative
+frequencies removed), so a map of a real capture has the same range axis as a complex one and
+no mirrored targets.
+
+The rotor is not in these files: the field of view, start angle and direction come from the
+user (``--config``) or Table 1's defaults.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rotsim import config as cfgmod
+from rotsim.io.dca1000 import CaptureError, Layout, decode
+
+__all__ = [
+    "HPF1_HZ",
+    "HPF2_HZ",
+    "CaptureSetup",
+    "decode_words",
+    "encode_words",
+    "read_setup",
+    "setup_dict",
+    "write_setup",
+]
+
+HPF1_HZ = (175e3, 235e3, 350e3, 700e3)
+HPF2_HZ = (350e3, 700e3, 1.4e6, 2.8e6)
+ADC_BITS = {0: 12, 1: 14, 2: 16}
+LVDS_MODE_LANES = {1: 4, 2: 2}
+DATA_FORMAT_BITS = {1: 12, 2: 14, 3: 16}
+
+
+@dataclass(frozen=True)
+class CaptureSetup:
+    """What a capture's words mean and the chirp that made them (SI units)."""
+
+    f0_hz: float
+    slope_hz_per_s: float
+    idle_s: float
+    adc_start_s: float
+    ramp_end_s: float
+    samples: int
+    sample_rate_hz: float
+    chirps: int  # per frame: loops x chirps per loop
+    frames: int | None  # None: until stopped (the file's size decides)
+    frame_period_s: float
+    rx_channels: tuple[int, ...]
+    tx_channels: tuple[int, ...]
+    iq_swap: bool
+    complex_adc: bool
+    adc_bits: int
+    lanes: int
+    hpf1_hz: float = 175e3
+    hpf2_hz: float = 350e3
+    rx_gain_db: float | None = None
+    max_file_mb: float | None = None
+    source: str = ""
+
+    @property
+    def rx(self) -> int:
+        return len(self.rx_channels)
+
+    @property
+    def layout(self) -> Layout:
+        return "4lane" if self.lanes == 4 else "2lane"
+
+    @property
+    def words_per_frame(self) -> int:
+        return self.chirps * self.rx * self.samples * (2 if self.complex_adc else 1)
+
+    @property
+    def frame_nbytes(self) -> int:
+        return 2 * self.words_per_frame
+
+    def radar_config(self, base: cfgmod.RadarConfig | None = None, frames: int | None = None):
+        """A :class:`rotsim.config.RadarConfig` with this chirp, the rest from ``base``."""
+        n = frames if frames is not None else self.frames
+        fields: dict[str, Any] = {
+            "samples": self.samples,
+            "chirps": self.chirps,
+            "rx": self.rx,
+            "adc_bits": self.adc_bits,
+            "f0_hz": self.f0_hz,
+            "slope_hz_per_s": self.slope_hz_per_s,
+            "idle_s": self.idle_s,
+            "adc_start_s": self.adc_start_s,
+            "ramp_end_s": self.ramp_end_s,
+            "sample_rate_hz": self.sample_rate_hz,
+            "frame_period_s": self.frame_period_s,
+            "hpf1_hz": self.hpf1_hz,
+            "hpf2_hz": self.hpf2_hz,
+        }
+        if n is not None:
+            fields["frames"] = n
+        if self.rx_gain_db is not None:
+            fields["if_gain_db"] = self.rx_gain_db
+        return cfgmod.replace(base if base is not None else cfgmod.RadarConfig(), **fields)
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+
+
+class _Reader:
+    """Typed access to nested JSON with errors that name the field's path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def get(self, obj: Any, path: str, kind: str, *, default: Any = ...) -> Any:
+        cur = obj
+        walked = []
+        for part in path.split("."):
+            walked.append(part)
+            if part.endswith("]"):
+                name, idx = part[:-1].split("[")
+                cur = self._key(cur, name, walked, default)
+                if cur is _MISSING:
+                    return default
+                if not isinstance(cur, list) or len(cur) <= int(idx):
+                    raise CaptureError(
+                        f"{self.source}: {'.'.join(walked)} is missing: expected a list with "
+                        f"at least {int(idx) + 1} entries, got {_show(cur)}"
+                    )
+                cur = cur[int(idx)]
+            else:
+                cur = self._key(cur, part, walked, default)
+                if cur is _MISSING:
+                    return default
+        return self._convert(cur, path, kind)
+
+    def _key(self, cur: Any, name: str, walked: list[str], default: Any) -> Any:
+        if not isinstance(cur, dict):
+            raise CaptureError(
+                f"{self.source}: {'.'.join(walked[:-1]) or 'the file'} is {_show(cur)}, "
+                "expected a JSON object"
+            )
+        if name not in cur:
+            if default is not ...:
+                return _MISSING
+            raise CaptureError(
+                f"{self.source}: {'.'.join(walked)} is missing (the set-up needs it; "
+                f"keys there: {', '.join(sorted(cur)) or 'none'})"
+            )
+        return cur[name]
+
+    def _convert(self, value: Any, path: str, kind: str) -> Any:
+        if kind == "number":
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected a number")
+            if not np.isfinite(value):
+                raise CaptureError(f"{self.source}: {path} is {value}, expected a finite number")
+            return float(value)
+        if kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                if isinstance(value, float) and value.is_integer():
+                    return int(value)
+                raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected an integer")
+            return int(value)
+        if kind == "mask":  # "0xF", 15 or "15"
+            if isinstance(value, int) and not isinstance(value, bool):
+                return value
+            if isinstance(value, str):
+                try:
+                    return int(value, 0)
+                except ValueError:
+                    pass
+            raise CaptureError(
+                f"{self.source}: {path} is {_show(value)}, expected a bit mask such as '0xF'"
+            )
+        if kind == "str":
+            if not isinstance(value, str):
+                raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected a string")
+            return value
+        raise AssertionError(kind)
+
+
+_MISSING = object()
+
+
+def _show(value: Any) -> str:
+    text = json.dumps(value) if not isinstance(value, str) else repr(value)
+    return text if len(text) < 60 else text[:57] + "..."
+
+
+def _bits(mask: int) -> tuple[int, ...]:
+    return tuple(i for i in range(16) if mask >> i & 1)
+
+
+def _load_json(path: str | os.PathLike[str], what: str) -> Any:
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{what} {str(p)!r} does not exist")
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise CaptureError(f"{p}: not valid JSON ({exc})") from exc
+
+
+def read_setup(
+    path: str | os.PathLike[str], *, dca_config: str | os.PathLike[str] | None = None
+) -> CaptureSetup:
+    """Read a mmWave Studio JSON export (and optionally the DCA1000 ``cf.json``).
+
+    Raises :class:`rotsim.io.dca1000.CaptureError` naming the first missing, mistyped or
+    inconsistent field (see the module docstring for the fields read).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from rotsim.config import RadarConfig
+    >>> p = write_setup(f"{tempfile.mkdtemp()}/capture.mmwave.json", RadarConfig(), lanes=2)
+    >>> s = read_setup(p)
+    >>> s.samples, s.chirps, s.rx, s.layout, s.slope_hz_per_s
+    (256, 128, 4, '2lane', 29982000000000.0)
+    """
+    doc = _load_json(path, "set-up file")
+    r = _Reader(str(path))
+    dev = "mmWaveDevices[0]"
+    prof = f"{dev}.rfConfig.rlProfiles[0].rlProfileCfg_t"
+    frame = f"{dev}.rfConfig.rlFrameCfg_t"
+    chan = f"{dev}.rfConfig.rlChanCfg_t"
+    fmt = f"{dev}.rawDataCaptureConfig.rlDevDataFmtCfg_t"
+    lane = f"{dev}.rawDataCaptureConfig.rlDevLaneEnable_t.laneEn"
+
+    def positive(value: float, name: str) -> float:
+        if value <= 0:
+            raise CaptureError(f"{path}: {name} is {value}, expected a positive number")
+        return value
+
+    f0 = positive(r.get(doc, f"{prof}.startFreqConst_GHz", "number"), "startFreqConst_GHz")
+    slope = r.get(doc, f"{prof}.freqSlopeConst_MHz_usec", "number")
+    if slope == 0:
+        raise CaptureError(f"{path}: {prof}.freqSlopeConst_MHz_usec is 0, expected a slope")
+    idle = r.get(doc, f"{prof}.idleTimeConst_usec", "number")
+    adc_start = r.get(doc, f"{prof}.adcStartTimeConst_usec", "number")
+    ramp_end = positive(r.get(doc, f"{prof}.rampEndTime_usec", "number"), "rampEndTime_usec")
+    samples = int(positive(r.get(doc, f"{prof}.numAdcSamples", "int"), "numAdcSamples"))
+    rate_ksps = positive(r.get(doc, f"{prof}.digOutSampleRate", "number"), "digOutSampleRate")
+    hpf1 = r.get(doc, f"{prof}.hpfCornerFreq1", "int", default=0)
+    hpf2 = r.get(doc, f"{prof}.hpfCornerFreq2", "int", default=0)
+    for name, code, table in (("hpfCornerFreq1", hpf1, HPF1_HZ), ("hpfCornerFreq2", hpf2, HPF2_HZ)):
+        if not 0 <= code < len(table):
+            raise CaptureError(f"{path}: {prof}.{name} is {code}, expected a code 0-3")
+    gain = r.get(doc, f"{prof}.rxGain_dB", "mask", default=None)
+
+    c0 = r.get(doc, f"{frame}.chirpStartIdx", "int")
+    c1 = r.get(doc, f"{frame}.chirpEndIdx", "int")
+    if c1 < c0 or c0 < 0:
+        raise CaptureError(
+            f"{path}: {frame}.chirpStartIdx/chirpEndIdx are {c0}/{c1}, expected 0 <= start <= end"
+        )
+    loops = int(positive(r.get(doc, f"{frame}.numLoops", "int"), "numLoops"))
+    n_frames = r.get(doc, f"{frame}.numFrames", "int")
+    if n_frames < 0:
+        raise CaptureError(f"{path}: {frame}.numFrames is {n_frames}, expected >= 0")
+    period = positive(
+        r.get(doc, f"{frame}.framePeriodicity_msec", "number"), "framePeriodicity_msec"
+    )
+
+    rx_mask = r.get(doc, f"{chan}.rxChannelEn", "mask")
+    tx_mask = r.get(doc, f"{chan}.txChannelEn", "mask")
+    rx_ch, tx_ch = _bits(rx_mask), _bits(tx_mask)
+    if not rx_ch or max(rx_ch) > 3:
+        raise CaptureError(
+            f"{path}: {chan}.rxChannelEn is {rx_mask:#x}, expected a mask in 0x1-0xF"
+        )
+    if not tx_ch:
+        raise CaptureError(f"{path}: {chan}.txChannelEn is {tx_mask:#x}, expected one Tx or more")
+    fmt_rx = r.get(doc, f"{fmt}.rxChannelEn", "mask", default=rx_mask)
+    if fmt_rx != rx_mask:
+        raise CaptureError(
+            f"{path}: {fmt}.rxChannelEn is {fmt_rx:#x} but {chan}.rxChannelEn is {rx_mask:#x}: "
+            "the receivers captured must be those enabled"
+        )
+    iq_swap = r.get(doc, f"{fmt}.iqSwapSel", "int")
+    interleave = r.get(doc, f"{fmt}.chInterleave", "int")
+    adc_fmt = r.get(doc, f"{fmt}.adcFmt", "int")
+    adc_bits_code = r.get(doc, f"{fmt}.adcBits", "int")
+    lanes_mask = r.get(doc, lane, "mask")
+    if iq_swap not in (0, 1):
+        raise CaptureError(f"{path}: {fmt}.iqSwapSel is {iq_swap}, expected 0 (I first) or 1")
+    if interleave != 1:
+        raise CaptureError(
+            f"{path}: {fmt}.chInterleave is {interleave}, expected 1 (non-interleaved): the "
+            "DCA1000's LVDS capture carries non-interleaved data; capture again with 1"
+        )
+    if adc_fmt not in (0, 1):
+        raise CaptureError(
+            f"{path}: {fmt}.adcFmt is {adc_fmt}, expected 0 (real) or 1 (complex 1x); complex 2x "
+            "(image band) is not read"
+        )
+    if adc_bits_code not in ADC_BITS:
+        raise CaptureError(
+            f"{path}: {fmt}.adcBits is {adc_bits_code}, expected 0, 1 or 2 (12, 14, 16 bits)"
+        )
+    lanes = len(_bits(lanes_mask))
+    if lanes_mask not in (0x3, 0xF):
+        raise CaptureError(
+            f"{path}: {lane} is {lanes_mask:#x}, expected 0x3 (2 lanes, xWR16xx/18xx) or "
+            "0xF (4 lanes, AWR1243/2243)"
+        )
+    if lanes == 4 and len(rx_ch) != 4:
+        raise CaptureError(
+            f"{path}: 4 LVDS lanes carry one receiver each, but {chan}.rxChannelEn is "
+            f"{rx_mask:#x} ({len(rx_ch)} receivers)"
+        )
+    complex_adc = adc_fmt == 1
+    if lanes == 2 and complex_adc and samples % 2:
+        raise CaptureError(
+            f"{path}: {prof}.numAdcSamples is {samples}, expected an even number with 2 lanes "
+            "(samples come in I(n) I(n+1) Q(n) Q(n+1) groups)"
+        )
+    frame_words = r.get(doc, f"{frame}.numAdcSamples", "int", default=None)
+    if frame_words is not None and frame_words != samples * (2 if complex_adc else 1):
+        raise CaptureError(
+            f"{path}: {frame}.numAdcSamples is {frame_words}, expected "
+            f"{samples * (2 if complex_adc else 1)} ({prof}.numAdcSamples = {samples}"
+            f"{' complex samples, two words each' if complex_adc else ' real samples'})"
+        )
+
+    adc_bits = ADC_BITS[adc_bits_code]
+    max_mb = None
+    if dca_config is not None:
+        cf = _load_json(dca_config, "DCA1000 config")
+        rc = _Reader(str(dca_config))
+        mode = rc.get(cf, "DCA1000Config.lvdsMode", "int")
+        bits = rc.get(cf, "DCA1000Config.dataFormatMode", "int")
+        if LVDS_MODE_LANES.get(mode) != lanes:
+            raise CaptureError(
+                f"{dca_config}: DCA1000Config.lvdsMode is {mode} "
+                f"({LVDS_MODE_LANES.get(mode, 'unknown')} lanes) but the set-up's {lane} "
+                f"enables {lanes} lanes"
+            )
+        if DATA_FORMAT_BITS.get(bits) != adc_bits:
+            raise CaptureError(
+                f"{dca_config}: DCA1000Config.dataFormatMode is {bits} "
+                f"({DATA_FORMAT_BITS.get(bits, 'unknown')} bits) but the set-up's {fmt}.adcBits "
+                f"gives {adc_bits} bits"
+            )
+        max_mb = rc.get(cf, "DCA1000Config.captureConfig.maxRecFileSize_MB", "number", default=None)
+
+    return CaptureSetup(
+        f0_hz=f0 * 1e9,
+        slope_hz_per_s=slope * 1e12,
+        idle_s=idle * 1e-6,
+        adc_start_s=adc_start * 1e-6,
+        ramp_end_s=ramp_end * 1e-6,
+        samples=samples,
+        sample_rate_hz=rate_ksps * 1e3,
+        chirps=loops * (c1 - c0 + 1),
+        frames=n_frames or None,
+        frame_period_s=period * 1e-3,
+        rx_channels=rx_ch,
+        tx_channels=tx_ch,
+        iq_swap=bool(iq_swap),
+        complex_adc=complex_adc,
+        adc_bits=adc_bits,
+        lanes=lanes,
+        hpf1_hz=HPF1_HZ[hpf1],
+        hpf2_hz=HPF2_HZ[hpf2],
+        rx_gain_db=None if gain is None else float(gain & 0x3F),
+        max_file_mb=max_mb,
+        source=str(path),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# words
+
+
+def _sign_extend(words: NDArray[np.int16], bits: int) -> NDArray[np.int16]:
+    if bits == 16:
+        return words
+    v = words.astype(np.int32) & ((1 << bits) - 1)
+    v = np.where(v >= 1 << (bits - 1), v - (1 << bits), v)
+    return v.astype(np.int16)
+
+
+def _analytic(x: NDArray[np.floating]) -> NDArray[np.complex64]:
+    """The analytic signal along the last axis: negative frequencies removed."""
+    n = x.shape[-1]
+    h = np.zeros(n)
+    h[0] = 1.0
+    if n % 2 == 0:
+        h[n // 2] = 1.0
+        h[1 : n // 2] = 2.0
+    else:
+        h[1 : (n + 1) // 2] = 2.0
+    return np.fft.ifft(np.fft.fft(x, axis=-1) * h, axis=-1).astype(np.complex64)
+
+
+def decode_words(words: NDArray[np.int16], setup: CaptureSetup) -> NDArray[np.complex64]:
+    """A capture's words (whole frames) to complex samples (frames, chirps, rx, samples).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rotsim.config import RadarConfig
+    >>> s = CaptureSetup(77e9, 30e12, 1e-4, 6e-6, 6e-5, 2, 1e7, 1, None, 0.04, (0,), (0,),
+    ...                  iq_swap=True, complex_adc=True, adc_bits=16, lanes=2)
+    >>> decode_words(np.array([5, 6, 1, 2], np.int16), s).ravel().tolist()  # Q first
+    [(1+5j), (2+6j)]
+    """
+    w = _sign_extend(np.asarray(words, dtype=np.int16), setup.adc_bits)
+    per = setup.words_per_frame
+    if w.size == 0 or w.size % per:
+        raise CaptureError(
+            f"{w.size} words is not a whole number of frames of {per} words "
+            f"(chirps {setup.chirps} x rx {setup.rx} x samples {setup.samples}"
+            f"{' x 2 (I, Q)' if setup.complex_adc else ''})"
+        )
+    f = w.size // per
+    c, r, s = setup.chirps, setup.rx, setup.samples
+    if setup.complex_adc:
+        x = decode(w, samples=s, chirps=c, rx=r, layout=setup.layout)
+        if setup.iq_swap:
+            x = (x.imag + 1j * x.real).astype(np.complex64)
+        return x
+    if setup.lanes == 4:  # per sample time: every receiver's word
+        real = w.reshape(f, c, s, r).transpose(0, 1, 3, 2)
+    else:  # per chirp: one receiver block after another
+        real = w.reshape(f, c, r, s)
+    return _analytic(real.astype(np.float64))
+
+
+def encode_words(iq: NDArray[Any], setup: CaptureSetup) -> NDArray[np.int16]:
+    """The inverse of :func:`decode_words` for complex set-ups (12/14-bit words are written in
+    their low bits, as the DCA1000 does); real set-ups take the real part of ``iq``."""
+    from rotsim.io.dca1000 import encode
+
+    x = np.asarray(iq)
+    if setup.complex_adc:
+        if setup.iq_swap:
+            x = x.imag + 1j * x.real
+        w = encode(x, layout=setup.layout)
+    else:
+        re = np.clip(np.rint(np.real(x)), -32768, 32767).astype(np.int16)
+        w = (re.transpose(0, 1, 3, 2) if setup.lanes == 4 else re).reshape(-1)
+    if setup.adc_bits < 16:
+        lo, hi = -(1 << (setup.adc_bits - 1)), (1 << (setup.adc_bits - 1)) - 1
+        v = np.clip(w.astype(np.int32), lo, hi) & ((1 << setup.adc_bits) - 1)
+        w = v.astype(np.int16)
+    return w
+
+
+# ---------------------------------------------------------------------------------------------
+# writing (for simulated captures and tests: the set-up a user's capture would carry)
+
+
+def setup_dict(
+    cfg: cfgmod.RadarConfig,
+    *,
+    lanes: int = 4,
+    iq_swap: bool = False,
+    complex_adc: bool = True,
+    loops: int | None = None,
+) -> dict[str, Any]:
+    """A mmWave Studio JSON export (the fields :func:`read_setup` reads) for ``cfg``."""
+    if lanes not in (2, 4):
+        raise ValueError(f"lanes is {lanes}, expected 2 or 4")
+    if lanes == 4 and cfg.rx != 4:
+        raise ValueError(f"4 lanes carry 4 receivers; cfg.rx is {cfg.rx}")
+    samples = cfg.samples
+    rx_mask = (1 << cfg.rx) - 1
+
+    def code(value: float, table: tuple[float, ...], name: str) -> int:
+        for i, v in enumerate(table):
+            if abs(v - value) < 1.0:
+                return i
+        raise ValueError(f"{name} is {value} Hz, expected one of {table}")
+
+    return {
+        "configUsed": "rotsim",
+        "mmWaveDevices": [
+            {
+                "mmWaveDeviceId": 0,
+                "rfConfig": {
+                    "waveformType": "legacyFrameChirp",
+                    "rlChanCfg_t": {
+                        "rxChannelEn": f"{rx_mask:#x}",
+                        "txChannelEn": "0x1",
+                        "cascading": 0,
+                    },
+                    "rlAdcOutCfg_t": {"fmt": {"b2AdcBits": 2, "b2AdcOutFmt": int(complex_adc)}},
+                    "rlProfiles": [
+                        {
+                            "rlProfileCfg_t": {
+                                "profileId": 0,
+                                "startFreqConst_GHz": float(cfg.f0_hz) / 1e9,
+                                "idleTimeConst_usec": float(cfg.idle_s) * 1e6,
+                                "adcStartTimeConst_usec": float(cfg.adc_start_s) * 1e6,
+                                "rampEndTime_usec": float(cfg.ramp_end_s) * 1e6,
+                                "freqSlopeConst_MHz_usec": float(cfg.slope_hz_per_s) / 1e12,
+                                "txStartTime_usec": 0.0,
+                                "numAdcSamples": samples,
+                                "digOutSampleRate": float(cfg.sample_rate_hz) / 1e3,
+                                "hpfCornerFreq1": code(float(cfg.hpf1_hz), HPF1_HZ, "hpf1_hz"),
+                                "hpfCornerFreq2": code(float(cfg.hpf2_hz), HPF2_HZ, "hpf2_hz"),
+                                "rxGain_dB": f"{round(float(cfg.if_gain_db)) & 0x3F:#x}",
+                            }
+                        }
+                    ],
+                    "rlFrameCfg_t": {
+                        "chirpStartIdx": 0,
+                        "chirpEndIdx": 0,
+                        "numLoops": cfg.chirps if loops is None else loops,
+                        "numFrames": cfg.frames,
+                        "numAdcSamples": samples * (2 if complex_adc else 1),
+                        "framePeriodicity_msec": float(cfg.frame_period_s) * 1e3,
+                        "triggerSelect": 1,
+                        "frameTriggerDelay": 0.0,
+                    },
+                },
+                "rawDataCaptureConfig": {
+                    "rlDevDataFmtCfg_t": {
+                        "iqSwapSel": int(iq_swap),
+                        "chInterleave": 1,
+                        "rxChannelEn": f"{rx_mask:#x}",
+                        "adcFmt": int(complex_adc),
+                        "adcBits": {12: 0, 14: 1, 16: 2}[cfg.adc_bits],
+                    },
+                    "rlDevDataPathCfg_t": {"intfSel": 1, "transferFmtPkt0": "0x1"},
+                    "rlDevLaneEnable_t": {"laneEn": "0xF" if lanes == 4 else "0x3"},
+                },
+            }
+        ],
+    }
+
+
+def write_setup(path: str | os.PathLike[str], cfg: cfgmod.RadarConfig, **options: Any) -> Path:
+    """Write :func:`setup_dict` as JSON, atomically; returns the path."""
+    from rotsim.atomic import atomic_path
+
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        Path(tmp).write_text(json.dumps(setup_dict(cfg, **options), indent=2))
+    return p

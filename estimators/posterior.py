@@ -31,6 +31,7 @@ Random draws: the walkers' start and emcee's own generator are seeded from
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 
@@ -74,8 +75,15 @@ RCS_PRIOR_DB = (-80.0, 80.0)
 # strongly correlated) their autocorrelation time was 35 steps against 84 for emcee's default
 # stretch move (12 parameters, 26 walkers)
 MOVES = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+# with a Laplace approximation at hand (sample_posterior), most steps are independence
+# proposals from a Student-t about the fit (see laplace_move); the DE moves keep exploring
+# where the posterior is not Gaussian
+LAPLACE_WEIGHT = 0.6
+LAPLACE_DOF = 4.0
+LAPLACE_INFLATE = 1.5  # proposal SDs over the Laplace SDs: heavier than the posterior
 FLOOR_PRIOR = (-10.0, 10.0)
 COUPLING_RHO = 0.2
+START_SD_MIN = np.array([1e-6, 1e-5, 1e-5, 1e-6])  # range m, angle deg, RCS dB, log floor
 
 
 class ChainTooShortWarning(UserWarning):
@@ -115,6 +123,34 @@ class Chain:
     short: bool
 
 
+def laplace_move(mean: np.ndarray, cov: np.ndarray, *, dof: float = LAPLACE_DOF):
+    """emcee move: Metropolis-Hastings independence proposals from a multivariate Student-t
+    with ``dof`` degrees of freedom about ``mean`` with scale matrix ``cov``.
+
+    Where the posterior is close to that Gaussian approximation nearly every proposal is
+    accepted and the walkers decorrelate in a step or two; the Hastings factor
+    ``log q(x) - log q(x')`` keeps the chain exact whatever the approximation. The t's heavy
+    tails make sure the proposal is wider than the posterior in every direction.
+    """
+    mean = np.asarray(mean, dtype=float)
+    chol = np.linalg.cholesky(np.asarray(cov, dtype=float))
+    inv = np.linalg.inv(chol)
+    d = mean.size
+
+    def log_q(x):
+        z = (x - mean) @ inv.T
+        return -0.5 * (dof + d) * np.log1p(np.sum(z * z, axis=1) / dof)
+
+    def propose(coords, random):
+        k = coords.shape[0]
+        z = random.standard_normal((k, d))
+        w = np.sqrt(random.chisquare(dof, k) / dof)
+        new = mean + (z @ chol.T) / w[:, None]
+        return new, log_q(coords) - log_q(new)
+
+    return emcee.moves.MHMove(propose, ndim=d)
+
+
 def run_emcee(
     log_prob,
     p0: np.ndarray,
@@ -124,6 +160,7 @@ def run_emcee(
     seed: int,
     min_steps: int | None = None,
     check_every: int = 250,
+    laplace: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Chain:
     """Run emcee's ensemble sampler on a vectorised ``log_prob`` from walkers ``p0``.
 
@@ -132,6 +169,8 @@ def run_emcee(
     (after ``burn``) is 50 autocorrelation times long, and at ``steps`` at the latest (the
     stopping steps depend only on the chain, so a seed still gives the same samples). Warns
     :class:`ChainTooShortWarning` when the kept chain is under 50 autocorrelation times.
+    ``laplace = (mean, cov)`` adds :func:`laplace_move` proposals (weight
+    :data:`LAPLACE_WEIGHT`) to the differential-evolution moves.
     """
     p0 = np.asarray(p0, dtype=float)
     if p0.ndim != 2 or p0.shape[0] < 2 * p0.shape[1]:
@@ -150,7 +189,12 @@ def run_emcee(
         ndim,
         lambda p: np.asarray(log_prob(p), dtype=float),
         vectorize=True,
-        moves=MOVES,
+        moves=MOVES
+        if laplace is None
+        else [
+            (laplace_move(*laplace), LAPLACE_WEIGHT),
+            *[(m, w * (1 - LAPLACE_WEIGHT)) for m, w in MOVES],
+        ],
     )
     sampler.random_state = np.random.RandomState(seed).get_state()
 
@@ -235,9 +279,45 @@ def _held_power(problem, theta, members, win_f, win_b, win_n):
     return jax.vmap(lambda f, b, nb: problem.window_power(held[nb], f, b))(win_f, win_b, win_n)
 
 
-@eqx.filter_jit
-def _vector_log_prob(post: _GroupPosterior, p):
-    return jax.vmap(post)(p)
+class _Static:
+    """The static part of a group's posterior as a jit argument, its hash computed once
+    (hashing the module on every call cost as much as the model)."""
+
+    def __init__(self, static):
+        self.static = static
+        self._hash = hash(static)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Static) and (other is self or other.static == self.static)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _vector_log_prob(static, dynamic, p):
+    """Every walker's log posterior; the group's arrays are an argument (one compilation per
+    group size), the walkers cast to float32 inside (no conversion per call outside)."""
+    post = eqx.combine(dynamic, static.static)
+    return jax.vmap(post)(p.astype(jnp.float32))
+
+
+def _laplace(fisher: np.ndarray, members: list[int], n: int, sd_min: np.ndarray, span):
+    """Mean-free Laplace covariance of a group's (range, angle, rcs, log floor) per member,
+    from its block of the Fisher information (others held), with every SD kept within
+    [sd_min, span / 10] and the correlations of the block (made positive definite)."""
+    idx = [k for i in members for k in (3 * i, 3 * i + 1, 3 * i + 2, 3 * n + i)]
+    with np.errstate(all="ignore"):
+        cov = np.linalg.pinv(fisher[np.ix_(idx, idx)])
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    ok = np.all(np.isfinite(cov)) and np.all(sd > 0)
+    corr = cov / np.outer(sd, sd) if ok else np.eye(len(idx))
+    vals, vecs = np.linalg.eigh(0.5 * (corr + corr.T))
+    corr = (vecs * np.clip(vals, 1e-6, None)) @ vecs.T
+    d = np.sqrt(np.diag(corr))
+    corr = corr / np.outer(d, d)
+    sd = np.clip(np.where(np.isfinite(sd) & (sd > 0), sd, np.inf), sd_min, 0.1 * span)
+    return corr * np.outer(sd, sd)
 
 
 @eqx.filter_jit
@@ -456,23 +536,33 @@ def sample_posterior(
             hi=jnp.asarray(hi),
         )
         centre = params[m_idx].ravel()
-        sd = np.sqrt(
-            np.clip(np.diagonal(solution.covariance[m_idx], axis1=1, axis2=2), 1e-10, None)
-        ).ravel()
-        sd = np.where(np.isfinite(sd), sd, 0.01)
+        # walkers in a ball of half the Laplace SDs: at least START_SD_MIN (a singular
+        # covariance must not collapse the ensemble), at most a tenth of the prior box, about
+        # a centre moved 1% inside the box, reflected at its walls
+        lo_f, hi_f = lo.ravel(), hi.ravel()
+        span = hi_f - lo_f
+        cov = _laplace(fisher, members, n, np.tile(START_SD_MIN, g), span)
+        sd = np.sqrt(np.diag(cov))
+        centre = np.clip(centre, lo_f + 0.01 * span, hi_f - 0.01 * span)
         gkey = jax.random.fold_in(key, int(m_idx[0]))
         k_start, k_emcee = jax.random.split(gkey)
         nw = max(walkers, 2 * centre.size + 2)
         ball = np.asarray(jax.random.normal(k_start, (nw, centre.size)), dtype=float)
-        p0 = np.clip(centre + 0.5 * sd * ball, lo.ravel() + 1e-9, hi.ravel() - 1e-9)
+        p0 = centre + 0.5 * sd * ball
+        p0 = np.where(p0 < lo_f, 2 * lo_f - p0, p0)
+        p0 = np.where(p0 > hi_f, 2 * hi_f - p0, p0)
+        p0 = np.clip(p0, lo_f + 1e-9 * span, hi_f - 1e-9 * span)
         seed = int(jax.random.randint(k_emcee, (), 0, 2**31 - 1))
+        dynamic, static = eqx.partition(post, eqx.is_array)
+        static = _Static(static)
         chain = run_emcee(
-            lambda p, post=post: _vector_log_prob(post, jnp.asarray(p, dtype=jnp.float32)),
+            lambda p, d=dynamic, st=static: _vector_log_prob(st, d, p),
             p0,
             steps=steps,
             burn=burn,
             seed=seed,
             min_steps=min_steps,
+            laplace=(centre, LAPLACE_INFLATE**2 * cov),
         )
         for j, t in enumerate(members):
             s = chain.samples[:, j * fitmod.PARAMS : (j + 1) * fitmod.PARAMS]

@@ -60,6 +60,39 @@ def test_emcee_matches_the_analytic_linear_gaussian_posterior():
     )
 
 
+def test_laplace_proposals_keep_the_chain_exact_even_when_the_approximation_is_off():
+    """Independence proposals from a t about a shifted, mis-scaled 'Laplace' mean and
+    covariance: the Hastings factor must still give the analytic posterior; and a good
+    approximation must cut the autocorrelation time."""
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(30, 3))
+    sigma, prior_sd = 0.5, 3.0
+    y = a @ np.array([0.5, -1.0, 2.0]) + sigma * rng.normal(size=30)
+    prec = a.T @ a / sigma**2 + np.eye(3) / prior_sd**2
+    cov = np.linalg.inv(prec)
+    mean = cov @ (a.T @ y / sigma**2)
+    aj, yj = jnp.asarray(a), jnp.asarray(y)
+
+    @jax.jit
+    def log_prob(p):
+        r = (yj[None, :] - p @ aj.T) / sigma
+        return -0.5 * jnp.sum(r * r, axis=1) - 0.5 * jnp.sum(p * p, axis=1) / prior_sd**2
+
+    p0 = mean + 0.01 * rng.normal(size=(16, 3))
+    off = (mean + 0.7 * np.sqrt(np.diag(cov)), 2.5 * cov @ np.diag([1.0, 0.5, 2.0]))
+    chain = posterior.run_emcee(log_prob, p0, steps=4000, burn=500, seed=5, laplace=off)
+    se = np.sqrt(np.diag(cov) / chain.ess)
+    np.testing.assert_array_less(np.abs(chain.samples.mean(axis=0) - mean) / se, 4.0)
+    np.testing.assert_allclose(
+        np.cov(chain.samples.T), cov, rtol=0.15, atol=0.15 * np.diag(cov).max()
+    )
+    good = posterior.run_emcee(
+        log_prob, p0, steps=4000, burn=500, seed=5, laplace=(mean, 1.5**2 * cov)
+    )
+    plain = posterior.run_emcee(log_prob, p0, steps=4000, burn=500, seed=5)
+    assert np.max(good.tau) < 0.5 * np.max(plain.tau), (good.tau, plain.tau)
+
+
 def test_a_short_chain_warns():
     @jax.jit
     def log_prob(p):

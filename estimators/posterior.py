@@ -415,6 +415,7 @@ def sample_posterior(
     key: jax.Array | None = None,
     window_m: float = 0.8,
     window_deg: float = 20.0,
+    targets: list[int] | None = None,
 ) -> PosteriorSolution:
     """Sample the posterior of every fitted target (see the module docstring).
 
@@ -432,6 +433,9 @@ def sample_posterior(
         Seeds the walkers and emcee (default ``jax.random.key(0)``).
     window_m, window_deg : float
         As in the fit: the windows the likelihood runs over.
+    targets : list of int, optional
+        Sample only these targets (and those sampled jointly with them); the others are held
+        at the fit and get NaN rows and empty samples. Default: all.
 
     Returns
     -------
@@ -496,6 +500,12 @@ def sample_posterior(
     )
     fisher = _fisher(np.asarray(jx, dtype=float), np.asarray(jf, dtype=float), win_n_all, n)
     groups = _groups(win, fisher)
+    if targets is not None:
+        chosen = {int(t) for t in targets}
+        bad = sorted(t for t in chosen if not 0 <= t < n)
+        if bad:
+            raise ValueError(f"targets {bad} are not fitted targets: expected 0 <= t < {n}")
+        groups = [g for g in groups if chosen & set(g)]
     for members in groups:
         g = len(members)
         m_idx = np.array(members)
@@ -592,6 +602,8 @@ def sample_posterior(
                     },
                 )
             )
+    done = {t for t, _ in rows}
+    rows.extend((t, dict.fromkeys(POSTERIOR_COLUMNS, np.nan)) for t in range(n) if t not in done)
     rows.sort(key=lambda r: r[0])
     table = pd.DataFrame([r for _, r in rows], columns=POSTERIOR_COLUMNS)
     return PosteriorSolution(table=table, samples=samples, groups=groups)

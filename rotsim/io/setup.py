@@ -493,7 +493,8 @@ def setup_dict(
     complex_adc: bool = True,
     loops: int | None = None,
 ) -> dict[str, Any]:
-    """A mmWave Studio JSON export (the fields :func:`read_setup` reads) for ``cfg``."""
+    """A mmWave Studio JSON export (the fields :func:`read_setup` reads) for ``cfg``, with
+    the export's own units and precision (GHz, MHz/us, us, ksps, ms)."""
     if lanes not in (2, 4):
         raise ValueError(f"lanes is {lanes}, expected 2 or 4")
     if lanes == 4 and cfg.rx != 4:
@@ -524,14 +525,16 @@ def setup_dict(
                         {
                             "rlProfileCfg_t": {
                                 "profileId": 0,
-                                "startFreqConst_GHz": float(cfg.f0_hz) / 1e9,
-                                "idleTimeConst_usec": float(cfg.idle_s) * 1e6,
-                                "adcStartTimeConst_usec": float(cfg.adc_start_s) * 1e6,
-                                "rampEndTime_usec": float(cfg.ramp_end_s) * 1e6,
-                                "freqSlopeConst_MHz_usec": float(cfg.slope_hz_per_s) / 1e12,
+                                "startFreqConst_GHz": round(float(cfg.f0_hz) / 1e9, 6),
+                                "idleTimeConst_usec": round(float(cfg.idle_s) * 1e6, 3),
+                                "adcStartTimeConst_usec": round(float(cfg.adc_start_s) * 1e6, 3),
+                                "rampEndTime_usec": round(float(cfg.ramp_end_s) * 1e6, 3),
+                                "freqSlopeConst_MHz_usec": round(
+                                    float(cfg.slope_hz_per_s) / 1e12, 6
+                                ),
                                 "txStartTime_usec": 0.0,
                                 "numAdcSamples": samples,
-                                "digOutSampleRate": float(cfg.sample_rate_hz) / 1e3,
+                                "digOutSampleRate": round(float(cfg.sample_rate_hz) / 1e3, 3),
                                 "hpfCornerFreq1": code(float(cfg.hpf1_hz), HPF1_HZ, "hpf1_hz"),
                                 "hpfCornerFreq2": code(float(cfg.hpf2_hz), HPF2_HZ, "hpf2_hz"),
                                 "rxGain_dB": f"{round(float(cfg.if_gain_db)) & 0x3F:#x}",
@@ -544,7 +547,7 @@ def setup_dict(
                         "numLoops": cfg.chirps if loops is None else loops,
                         "numFrames": cfg.frames,
                         "numAdcSamples": samples * (2 if complex_adc else 1),
-                        "framePeriodicity_msec": float(cfg.frame_period_s) * 1e3,
+                        "framePeriodicity_msec": round(float(cfg.frame_period_s) * 1e3, 4),
                         "triggerSelect": 1,
                         "frameTriggerDelay": 0.0,
                     },

@@ -1,0 +1,358 @@
+"""Fit and posterior on maps whose processing the physics model does not know (figure images,
+other radars' scans): a local blob model per detection, with a free floor, amplitude and width.
+
+A rendered MATLAB figure (:func:`rotsim.io.figure.read_figure`) or a Navtech scan
+(:mod:`rotsim.io.navtech`) is in dB on the image's own axes, after processing the expected map
+(:mod:`rotsim.expected`) cannot reproduce (the figure's near-range strips, the sensor's own
+log scale). What is still known is the antenna: the beam's azimuth pattern. About each detection
+the map, in dB, is modelled in a window as
+
+    value(r, theta) = 10 log10(F + A g_theta(theta - theta0)^2 g_r(r - r0)^2)
+
+with ``g`` Gaussian amplitude patterns of full width at half maximum ``w_theta`` (the beam's
+one-way power HPBW: the received magnitude follows the one-way power gain, as in
+:mod:`rotsim.beam`; or free) and ``w_r`` (the image's own range response: free). ``F`` (floor)
+and ``A`` (amplitude) are free per window, which also absorbs any dB offset of the image; the dB
+scale is the colour bar's. Neighbours inside a window are not modelled: windows are kept small
+enough that they rarely hold two targets, and the residual scatter sets the noise.
+
+:func:`fit_local` solves every window with optimistix's Levenberg-Marquardt (from the detection,
+then once more with the residual SD measured), and reports range, angle, their Gauss-Newton SDs
+(scaled by the residual SD and by the residuals' correlation area: an image's pixels are not
+independent samples, and counting them as such made 90% intervals of 0.3 deg that missed the
+real figure's persons by 1-3 deg), the result code and chi-square. :func:`sample_local` runs
+emcee on the same Gaussian likelihood with uniform priors (range within the window, angle within the
+map's angle span widened by one beamwidth) and reports highest-density intervals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pandas as pd
+import xarray as xr
+
+from estimators.posterior import hdi, run_emcee
+from rotsim.dataset import check_map
+
+__all__ = ["LOCAL_COLUMNS", "LocalFit", "fit_local", "sample_local"]
+
+LOCAL_COLUMNS = [
+    "range_m",
+    "angle_deg",
+    "range_sd",
+    "angle_sd",
+    "range_lo",
+    "range_hi",
+    "angle_lo",
+    "angle_hi",
+    "width_m",
+    "width_deg",
+    "peak_db",
+    "floor_db",
+    "chi2_dof",
+    "result",
+    "fit_ok",
+]
+FOUR_LN2 = 4.0 * math.log(2.0)
+Z90 = 1.6448536269514722
+
+
+@dataclass
+class LocalFit:
+    """Per detection: the fitted parameters, their covariance and the window."""
+
+    table: pd.DataFrame
+    params: np.ndarray  # (n, 6): r0, theta0, log F, log A, log w_r, log w_theta
+    covariance: np.ndarray  # (n, 6, 6)
+    windows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]  # angle idx, range
+    # idx, data (NaN: masked), the angles of the rows (unwrapped about the start)
+    sigma_db: np.ndarray  # residual SD per window
+    fixed_width_deg: float | None
+
+    def to_frame(self) -> pd.DataFrame:
+        return self.table.copy()
+
+
+def _model(p, rr, aa, fixed_w):
+    r0, a0, lf, la, lwr, lwa = p[0], p[1], p[2], p[3], p[4], p[5]
+    wa = jnp.where(jnp.isnan(fixed_w), jnp.exp(lwa), fixed_w)
+    g2 = jnp.exp(-2.0 * FOUR_LN2 * (((rr - r0) / jnp.exp(lwr)) ** 2 + ((aa - a0) / wa) ** 2))
+    return 10.0 * jnp.log10(jnp.exp(lf) + jnp.exp(la) * g2)
+
+
+def _residuals(p, args):
+    rr, aa, data, ok, sigma, fixed_w = args
+    return jnp.where(ok, (data - _model(p, rr, aa, fixed_w)) / sigma, 0.0).ravel()
+
+
+@eqx.filter_jit
+def _solve(p0, rr, aa, data, ok, sigma, fixed_w):
+    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+    args = (rr, aa, data, ok, sigma, fixed_w)
+    sol = optx.least_squares(_residuals, solver, p0, args=args, max_steps=200, throw=False)
+    res = _residuals(sol.value, args)
+    jac = jax.jacfwd(_residuals)(sol.value, args)
+    return sol.value, jnp.sum(res * res), sol.result._value, jac.T @ jac
+
+
+def _correlation_length(resid: np.ndarray, axis: int) -> float:
+    """Integrated autocorrelation length (pixels, at least 1) of ``resid`` along ``axis``:
+    1 + 2 x the sum of the correlation at lags 1, 2, ... up to its first non-positive one."""
+    x = np.moveaxis(resid, axis, -1)
+    x = x - np.nanmean(x)
+    var = np.nanmean(x * x)
+    if not np.isfinite(var) or var <= 0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, x.shape[-1] // 2):
+        rho = np.nanmean(x[..., lag:] * x[..., :-lag]) / var
+        if not np.isfinite(rho) or rho <= 0:
+            break
+        total += 2.0 * rho
+    return float(total)
+
+
+def _config(ds: xr.Dataset) -> dict:
+    import json
+
+    try:
+        return json.loads(ds.attrs.get("config", "{}") or "{}")
+    except (TypeError, ValueError):
+        return {}
+
+
+def _db_map(ds: xr.Dataset) -> np.ndarray:
+    v = np.asarray(ds["intensity"].mean("rx").values, dtype=float)
+    if not int(ds.attrs.get("db", 0)):
+        with np.errstate(divide="ignore"):
+            factor = 10.0 if ds.attrs.get("quantity") == "power" else 20.0
+            v = factor * np.log10(np.where(v > 0, v, np.nan))
+    return v
+
+
+def fit_local(
+    ds: xr.Dataset,
+    detections: pd.DataFrame,
+    *,
+    window_m: float = 1.5,
+    window_deg: float = 40.0,
+    beam_width_deg: float | None = None,
+    width_m: float = 0.5,
+    max_chi2_dof: float = 2.0,
+) -> LocalFit:
+    """Fit the blob model about every detection (``range_m``, ``angle_deg`` columns).
+
+    Parameters
+    ----------
+    ds : a map in dB or linear (figure, scan or any other mode).
+    detections : the starts, e.g. :func:`estimators.morph.detect_image` on the figure.
+    window_m, window_deg : half sizes of each window about its start.
+    beam_width_deg : the beam's one-way power HPBW (fixes ``w_theta``); None fits it.
+    width_m : start of the range response's width.
+    max_chi2_dof : a fit whose chi-square per degree of freedom (with the residual SD measured
+        on its own window) exceeds this, or which did not converge, has ``fit_ok`` False.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> from rotsim.dataset import make_map
+    >>> r, a = np.linspace(0, 10, 101), np.linspace(0, 90, 181)
+    >>> img = 10 * np.log10(1 + 100 * np.exp(-2 * 4 * np.log(2) * (((r - 5.2) / 0.6) ** 2
+    ...       + ((a[:, None] - 41.0) / 20.0) ** 2)))
+    >>> ds = make_map(img[None], a, r, mode="figure", quantity="magnitude", db=True)
+    >>> f = fit_local(ds, pd.DataFrame({"range_m": [5.0], "angle_deg": [45.0]}))
+    >>> round(float(f.table.range_m[0]), 3), round(float(f.table.angle_deg[0]), 2)
+    (5.2, 41.0)
+    """
+    ds = check_map(ds)
+    for col in ("range_m", "angle_deg"):
+        if col not in detections.columns:
+            raise ValueError(f"detections have no column {col!r}: expected range_m, angle_deg")
+    for name, v in (("window_m", window_m), ("window_deg", window_deg), ("width_m", width_m)):
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} is {v!r}, expected a positive number")
+    rng = np.asarray(ds["range_m"].values, dtype=float)
+    ang = np.asarray(ds["angle_deg"].values, dtype=float)
+    img = _db_map(ds)
+    fixed_j = jnp.asarray(np.nan if beam_width_deg is None else float(beam_width_deg))
+    # every window the same shape (one compilation): pixels past the map's edges are masked;
+    # a 360-degree scan's angle axis wraps
+    dr = float(np.median(np.abs(np.diff(rng))))
+    da = float(np.median(np.abs(np.diff(ang))))
+    hr, ha = max(2, round(window_m / dr)), max(2, round(window_deg / da))
+    if 2 * hr + 1 > rng.size or 2 * ha + 1 > ang.size:
+        raise ValueError(
+            f"windows of +-{window_m} m x +-{window_deg} deg ({2 * hr + 1} x {2 * ha + 1} px) "
+            f"are larger than the map ({rng.size} x {ang.size} px)"
+        )
+    circular = bool(_config(ds).get("circular", False))
+    rows, params, covs, wins, sigmas = [], [], [], [], []
+    for r_start, a_start in detections[["range_m", "angle_deg"]].to_numpy(float):
+        r_idx = int(np.argmin(np.abs(rng - r_start))) + np.arange(-hr, hr + 1)
+        if circular:
+            a_off = (ang - a_start + 180.0) % 360.0 - 180.0
+            a_idx = int(np.argmin(np.abs(a_off))) + np.arange(-ha, ha + 1)
+            a_in = np.ones(a_idx.size, bool)
+            ai = a_idx % ang.size
+            a_val = a_start + (ang[ai] - a_start + 180.0) % 360.0 - 180.0
+        else:
+            a_idx = int(np.argmin(np.abs(ang - a_start))) + np.arange(-ha, ha + 1)
+            a_in = (a_idx >= 0) & (a_idx < ang.size)
+            ai = np.clip(a_idx, 0, ang.size - 1)
+            a_val = ang[ai]
+        r_in = (r_idx >= 0) & (r_idx < rng.size)
+        ri = np.clip(r_idx, 0, rng.size - 1)
+        data = img[np.ix_(ai, ri)]
+        ok = np.isfinite(data) & a_in[:, None] & r_in[None, :]
+        if ok.sum() < 16:
+            raise ValueError(
+                f"the window about ({r_start:.2f} m, {a_start:.1f} deg) holds {int(ok.sum())} "
+                "finite pixels: expected at least 16 (check the map's axes)"
+            )
+        data = np.where(ok, data, np.nan)
+        d = np.where(ok, data, 0.0)
+        rr, aa = np.meshgrid(rng[ri], a_val)
+        lo, hi = np.percentile(d[ok], [10, 99.5])
+        p0 = np.array(
+            [
+                r_start,
+                a_start,
+                math.log(10 ** (lo / 10)),
+                math.log(max(10 ** (hi / 10) - 10 ** (lo / 10), 1e-12)),
+                math.log(width_m),
+                math.log(beam_width_deg if beam_width_deg else 30.0),
+            ]
+        )
+        args = [jnp.asarray(x) for x in (rr, aa, d, ok)]
+        value, chi2, result, jtj = _solve(jnp.asarray(p0), *args, jnp.asarray(1.0), fixed_j)
+        # the residual SD of this window, then solve again with it
+        dof = max(int(ok.sum()) - (5 if beam_width_deg else 6), 1)
+        sigma = float(np.sqrt(float(chi2) / dof))
+        value, chi2, result, jtj = _solve(value, *args, jnp.asarray(sigma), fixed_j)
+        jtj = np.asarray(jtj, dtype=float)
+        if beam_width_deg is not None:  # the fixed width carries no information
+            jtj[5, 5] = 1.0
+        # image pixels are not independent (resampled, smoothed, JPEG): the residuals'
+        # correlation area in pixels is how many of them make one independent sample
+        resid = np.where(ok, d - np.asarray(_model(value, rr, aa, fixed_j)), np.nan)
+        area = _correlation_length(resid, 0) * _correlation_length(resid, 1)
+        sigma *= math.sqrt(area)
+        cov = np.linalg.pinv(jtj) * area
+        value = np.asarray(value, dtype=float)
+        sd_r, sd_a = float(np.sqrt(max(cov[0, 0], 0))), float(np.sqrt(max(cov[1, 1], 0)))
+        inside = abs(value[0] - r_start) <= window_m and abs(value[1] - a_start) <= window_deg
+        chi2_dof = float(chi2) / dof
+        rows.append(
+            {
+                "range_m": value[0],
+                "angle_deg": value[1],
+                "range_sd": sd_r,
+                "angle_sd": sd_a,
+                "range_lo": value[0] - Z90 * sd_r,
+                "range_hi": value[0] + Z90 * sd_r,
+                "angle_lo": value[1] - Z90 * sd_a,
+                "angle_hi": value[1] + Z90 * sd_a,
+                "width_m": float(np.exp(value[4])),
+                "width_deg": float(beam_width_deg or np.exp(value[5])),
+                "peak_db": float(10 * np.log10(np.exp(value[2]) + np.exp(value[3]))),
+                "floor_db": float(10 * np.log10(np.exp(value[2]))),
+                "chi2_dof": chi2_dof,
+                "result": int(result),
+                "fit_ok": bool(int(result) == 0 and chi2_dof <= max_chi2_dof and inside),
+            }
+        )
+        params.append(value)
+        covs.append(cov)
+        wins.append((ai, ri, data, a_val))
+        sigmas.append(sigma)
+    table = pd.DataFrame(rows, columns=LOCAL_COLUMNS)
+    return LocalFit(
+        table=table,
+        params=np.array(params).reshape(-1, 6),
+        covariance=np.array(covs).reshape(-1, 6, 6),
+        windows=wins,
+        sigma_db=np.array(sigmas),
+        fixed_width_deg=beam_width_deg,
+    )
+
+
+@jax.jit
+def _log_like(p, rr, aa, data, ok, sigma, fixed_w, lo, hi):
+    def one(q):
+        r = jnp.where(ok, (data - _model(q, rr, aa, fixed_w)) / sigma, 0.0)
+        inside = jnp.all((q >= lo) & (q <= hi))
+        return jnp.where(inside, -0.5 * jnp.sum(r * r), -jnp.inf)
+
+    return jax.vmap(one)(p)
+
+
+def sample_local(
+    ds: xr.Dataset,
+    fit: LocalFit,
+    *,
+    walkers: int = 16,
+    steps: int = 3000,
+    burn: int = 300,
+    min_steps: int = 800,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """emcee posterior of every window of ``fit`` (see the module docstring): ``fit``'s table
+    with posterior means, SDs and 90% HDIs, and ``tau``, ``acceptance``, ``ess``."""
+    ang = np.asarray(ds["angle_deg"].values, dtype=float)
+    rng = np.asarray(ds["range_m"].values, dtype=float)
+    out = fit.to_frame()
+    extra: dict[str, list[float]] = {"tau": [], "acceptance": [], "ess": []}
+    free = [0, 1, 2, 3, 4] if fit.fixed_width_deg is not None else [0, 1, 2, 3, 4, 5]
+    fixed = np.nan if fit.fixed_width_deg is None else float(fit.fixed_width_deg)
+    beam = fit.fixed_width_deg or 30.0
+    for k, (_, ri, data, a_val) in enumerate(fit.windows):
+        ok = np.isfinite(data)
+        rr, aa = np.meshgrid(rng[ri], a_val)
+        lo = np.array([rng[ri].min(), ang.min() - beam, -80.0, -80.0, np.log(1e-3), np.log(0.1)])
+        hi = np.array([rng[ri].max(), ang.max() + beam, 80.0, 80.0, np.log(50.0), np.log(180.0)])
+        centre = np.clip(fit.params[k], lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+        cov = fit.covariance[k][np.ix_(free, free)]
+        sd = np.sqrt(np.clip(np.diag(cov), 1e-12, (0.1 * (hi - lo)[free]) ** 2))
+        gen = np.random.default_rng([seed, k])
+        p0 = centre[free] + 0.5 * sd * gen.standard_normal((walkers, len(free)))
+        p0 = np.clip(p0, lo[free] + 1e-9, hi[free] - 1e-9)
+        args = [jnp.asarray(x) for x in (rr, aa, np.where(ok, data, 0.0), ok)]
+        full = centre.copy()
+
+        def log_prob(p, args=args, full=full, k=k, lo=lo, hi=hi):
+            q = np.tile(full, (p.shape[0], 1))
+            q[:, free] = p
+            return np.asarray(
+                _log_like(jnp.asarray(q), *args, fit.sigma_db[k], fixed, lo, hi), dtype=float
+            )
+
+        vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+        good = np.all(np.isfinite(vals)) and vals.min() > 0
+        chain = run_emcee(
+            log_prob,
+            p0,
+            steps=steps,
+            burn=burn,
+            seed=int(gen.integers(2**31 - 1)),
+            min_steps=min_steps,
+            laplace=(centre[free], 1.5**2 * cov) if good else None,
+        )
+        s = chain.samples
+        for col, j in (("range", 0), ("angle", 1)):
+            lo90, hi90 = hdi(s[:, j], 0.9)
+            out.loc[k, f"{col}_m" if col == "range" else "angle_deg"] = float(np.mean(s[:, j]))
+            out.loc[k, f"{col}_sd"] = float(np.std(s[:, j], ddof=1))
+            out.loc[k, f"{col}_lo"], out.loc[k, f"{col}_hi"] = lo90, hi90
+        extra["tau"].append(float(np.max(chain.tau)))
+        extra["acceptance"].append(chain.acceptance)
+        extra["ess"].append(chain.ess)
+    for col, v in extra.items():
+        out[col] = v
+    return out

@@ -56,7 +56,8 @@ LOCAL_COLUMNS = [
     "width_deg",
     "peak_db",
     "floor_db",
-    "chi2_dof",
+    "sigma_db",
+    "corr_area_px",
     "result",
     "fit_ok",
 ]
@@ -94,9 +95,10 @@ def _residuals(p, args):
 
 @eqx.filter_jit
 def _solve(p0, rr, aa, data, ok, sigma, fixed_w):
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+    # float32: tighter never ends; 1e-4 m, deg or log-units is far below any SD here
+    solver = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-4)
     args = (rr, aa, data, ok, sigma, fixed_w)
-    sol = optx.least_squares(_residuals, solver, p0, args=args, max_steps=200, throw=False)
+    sol = optx.least_squares(_residuals, solver, p0, args=args, max_steps=1000, throw=False)
     res = _residuals(sol.value, args)
     jac = jax.jacfwd(_residuals)(sol.value, args)
     return sol.value, jnp.sum(res * res), sol.result._value, jac.T @ jac
@@ -145,7 +147,7 @@ def fit_local(
     window_deg: float = 40.0,
     beam_width_deg: float | None = None,
     width_m: float = 0.5,
-    max_chi2_dof: float = 2.0,
+    min_contrast_db: float = 0.5,
 ) -> LocalFit:
     """Fit the blob model about every detection (``range_m``, ``angle_deg`` columns).
 
@@ -156,8 +158,9 @@ def fit_local(
     window_m, window_deg : half sizes of each window about its start.
     beam_width_deg : the beam's one-way power HPBW (fixes ``w_theta``); None fits it.
     width_m : start of the range response's width.
-    max_chi2_dof : a fit whose chi-square per degree of freedom (with the residual SD measured
-        on its own window) exceeds this, or which did not converge, has ``fit_ok`` False.
+    min_contrast_db : a fit whose peak stands less than this over its floor, which did not
+        converge, or which left its window has ``fit_ok`` False (there is no independent noise
+        level to test a chi-square against: the residual SD is measured on the window).
 
     Examples
     --------
@@ -235,7 +238,7 @@ def fit_local(
         # the residual SD of this window, then solve again with it
         dof = max(int(ok.sum()) - (5 if beam_width_deg else 6), 1)
         sigma = float(np.sqrt(float(chi2) / dof))
-        value, chi2, result, jtj = _solve(value, *args, jnp.asarray(sigma), fixed_j)
+        value, _, result, jtj = _solve(value, *args, jnp.asarray(sigma), fixed_j)
         jtj = np.asarray(jtj, dtype=float)
         if beam_width_deg is not None:  # the fixed width carries no information
             jtj[5, 5] = 1.0
@@ -248,7 +251,8 @@ def fit_local(
         value = np.asarray(value, dtype=float)
         sd_r, sd_a = float(np.sqrt(max(cov[0, 0], 0))), float(np.sqrt(max(cov[1, 1], 0)))
         inside = abs(value[0] - r_start) <= window_m and abs(value[1] - a_start) <= window_deg
-        chi2_dof = float(chi2) / dof
+        peak_db = float(10 * np.log10(np.exp(value[2]) + np.exp(value[3])))
+        floor_db = float(10 * np.log10(np.exp(value[2])))
         rows.append(
             {
                 "range_m": value[0],
@@ -261,11 +265,14 @@ def fit_local(
                 "angle_hi": value[1] + Z90 * sd_a,
                 "width_m": float(np.exp(value[4])),
                 "width_deg": float(beam_width_deg or np.exp(value[5])),
-                "peak_db": float(10 * np.log10(np.exp(value[2]) + np.exp(value[3]))),
-                "floor_db": float(10 * np.log10(np.exp(value[2]))),
-                "chi2_dof": chi2_dof,
+                "peak_db": peak_db,
+                "floor_db": floor_db,
+                "sigma_db": sigma / math.sqrt(area),
+                "corr_area_px": area,
                 "result": int(result),
-                "fit_ok": bool(int(result) == 0 and chi2_dof <= max_chi2_dof and inside),
+                "fit_ok": bool(
+                    int(result) == 0 and inside and peak_db - floor_db >= min_contrast_db
+                ),
             }
         )
         params.append(value)

@@ -233,12 +233,14 @@ def fit_local(
                 math.log(beam_width_deg if beam_width_deg else 30.0),
             ]
         )
-        args = [jnp.asarray(x) for x in (rr, aa, d, ok)]
-        value, chi2, result, jtj = _solve(jnp.asarray(p0), *args, jnp.asarray(1.0), fixed_j)
+        rr_j, aa_j, d_j, ok_j = (jnp.asarray(x) for x in (rr, aa, d, ok))
+        value, chi2, result, jtj = _solve(
+            jnp.asarray(p0), rr_j, aa_j, d_j, ok_j, jnp.asarray(1.0), fixed_j
+        )
         # the residual SD of this window, then solve again with it
         dof = max(int(ok.sum()) - (5 if beam_width_deg else 6), 1)
         sigma = float(np.sqrt(float(chi2) / dof))
-        value, _, result, jtj = _solve(value, *args, jnp.asarray(sigma), fixed_j)
+        value, _, result, jtj = _solve(value, rr_j, aa_j, d_j, ok_j, jnp.asarray(sigma), fixed_j)
         jtj = np.asarray(jtj, dtype=float)
         if beam_width_deg is not None:  # the fixed width carries no information
             jtj[5, 5] = 1.0

@@ -469,7 +469,7 @@ def encode_words(iq: NDArray[Any], setup: CaptureSetup) -> NDArray[np.int16]:
     x = np.asarray(iq)
     if setup.complex_adc:
         if setup.iq_swap:
-            x = x.imag + 1j * x.real
+            x = np.imag(x) + 1j * np.real(x)
         w = encode(x, layout=setup.layout)
     else:
         re = np.clip(np.rint(np.real(x)), -32768, 32767).astype(np.int16)

@@ -313,7 +313,8 @@ def sample_local(
     seed: int = 0,
 ) -> pd.DataFrame:
     """emcee posterior of every window of ``fit`` (see the module docstring): ``fit``'s table
-    with posterior means, SDs and 90% HDIs, and ``tau``, ``acceptance``, ``ess``."""
+    with posterior means, SDs and 90% HDIs, and ``tau``, ``acceptance``, ``ess``. Windows whose
+    fit is not ``fit_ok`` are not sampled: their intervals and diagnostics are NaN."""
     ang = np.asarray(ds["angle_deg"].values, dtype=float)
     rng = np.asarray(ds["range_m"].values, dtype=float)
     out = fit.to_frame()
@@ -322,6 +323,12 @@ def sample_local(
     fixed = np.nan if fit.fixed_width_deg is None else float(fit.fixed_width_deg)
     beam = fit.fixed_width_deg or 30.0
     for k, (_, ri, data, a_val) in enumerate(fit.windows):
+        if not fit.table.fit_ok.iloc[k]:  # a failed fit has no mode to sample about
+            for col in ("range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi"):
+                out.loc[k, col] = np.nan
+            for col in extra:
+                extra[col].append(np.nan)
+            continue
         ok = np.isfinite(data)
         rr, aa = np.meshgrid(rng[ri], a_val)
         lo = np.array([rng[ri].min(), ang.min() - beam, -80.0, -80.0, np.log(1e-3), np.log(0.1)])

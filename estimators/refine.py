@@ -41,8 +41,13 @@ def detect_refined(
     radar: Radar | None = None,
     key: jax.Array | None = None,
     detections: pd.DataFrame | None = None,
+    corner: int | None = None,
+    corner_path=None,
 ) -> pd.DataFrame:
     """Refine the detections of a map with ``method`` 'fit' or 'posterior'.
+
+    ``corner``/``corner_path``: with the posterior, write the corner plot of detection
+    ``corner`` (0-based row of the table) to ``corner_path``.
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``
     and ``ess``); a map without targets gives an empty table.
@@ -73,7 +78,14 @@ def detect_refined(
         return out
     from estimators.posterior import sample_posterior
 
-    post = sample_posterior(ds, sol, radar=radar, key=key).to_frame()
+    if corner is not None and not 0 <= corner < sol.count:
+        raise ValueError(f"corner is {corner}, expected a detection 0 <= corner < {sol.count}")
+    solution = sample_posterior(ds, sol, radar=radar, key=key)
+    if corner is not None and corner_path is not None:
+        from estimators.posterior import corner_plot
+
+        corner_plot(solution, corner, corner_path)
+    post = solution.to_frame()
     for col in ("range_m", "angle_deg", "rcs_dbsm", "range_sd", "angle_sd"):
         out[col] = post[col].to_numpy()
     for col in ("range_lo", "range_hi", "angle_lo", "angle_hi", "tau", "acceptance", "ess"):

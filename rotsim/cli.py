@@ -99,7 +99,8 @@ def _parser() -> argparse.ArgumentParser:
         "--method",
         choices=("morph", "cfar", "fit", "posterior"),
         default="morph",
-        help="fit/posterior refine the morph and CFAR detections with the physics model (maps)",
+        help="fit/posterior refine the detections: the physics model on maps, the local model "
+        "(estimators.local_fit) on images",
     )
     e.add_argument("--out", required=True, type=Path, help="detections.csv (a PNG goes beside it)")
     e.add_argument(
@@ -117,6 +118,19 @@ def _parser() -> argparse.ArgumentParser:
         help="angle at the top and bottom edges of the plot box (images)",
     )
     e.add_argument("--known-count", type=_positive, help="morph: keep this many objects")
+    e.add_argument(
+        "--value-range",
+        nargs=2,
+        type=float,
+        metavar=("V0", "V1"),
+        help="colour bar's bottom and top values (dB) of an image: needed to fit it",
+    )
+    e.add_argument(
+        "--corner",
+        type=int,
+        metavar="N",
+        help="with --method posterior: a corner plot of detection N (0-based) beside the CSV",
+    )
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
@@ -170,6 +184,8 @@ def _estimate(args: argparse.Namespace) -> int:
         range_extent=args.range_extent,
         angle_extent=args.angle_extent,
         known_count=args.known_count,
+        value_range=args.value_range,
+        corner=args.corner,
     )
     for name, path in paths.items():
         print(f"{name}: {path}")

@@ -258,11 +258,18 @@ def estimate_file(
     range_extent: Sequence[float] | None = None,
     angle_extent: Sequence[float] | None = None,
     known_count: int | None = None,
+    value_range: Sequence[float] | None = None,
+    corner: int | None = None,
 ) -> dict[str, Path]:
     """Detect targets on a map.nc or a figure image; write detections.csv and a PNG beside it.
 
     An image needs the range at the plot box's left/right edges and the angle at its top/bottom
-    edges. A map without targets yields an empty table, not an error.
+    edges (and, for the fit, the colour bar's end values in dB: ``value_range``). On a map the
+    fit and the posterior are the physics model's (:mod:`estimators.refine`); on an image, whose
+    processing that model does not know, the local model of :mod:`estimators.local_fit` about
+    the morphological detections (the default beam's HPBW fixed). ``corner``: with the
+    posterior, also write a corner plot of that detection (0-based) beside the table. A map
+    without targets yields an empty table, not an error.
     """
     from rotsim.dataset import load_map
 
@@ -272,11 +279,13 @@ def estimate_file(
     if not src.is_file():
         raise FileNotFoundError(f"input {str(src)!r} does not exist")
     suffix = src.suffix.lower()
-    if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior"):
+    if corner is not None and method != "posterior":
+        raise ValueError(f"--corner needs --method posterior (got --method {method})")
+    paths: dict[str, Path] = {}
+    if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior") and value_range is None:
         raise ValueError(
-            f"--method {method} fits the physics model to a numeric map (.nc) with its radar "
-            f"configuration; {src.name} is an image, whose processing and colour scale the "
-            "model does not know: run morph or cfar on it"
+            f"--method {method} on an image fits dB values: give --value-range V0 V1 (the "
+            f"colour bar's bottom and top values of {src.name})"
         )
     if suffix in IMAGE_SUFFIXES:
         if range_extent is None or angle_extent is None:
@@ -288,13 +297,20 @@ def estimate_file(
 
         r_ext = (float(range_extent[0]), float(range_extent[1]))
         a_ext = (float(angle_extent[0]), float(angle_extent[1]))
-        ds = read_figure(src, range_extent=r_ext, angle_extent=a_ext)
-        if method == "morph":
+        v_ext = None if value_range is None else (float(value_range[0]), float(value_range[1]))
+        ds = read_figure(src, range_extent=r_ext, angle_extent=a_ext, value_range=v_ext)
+        if method in ("morph", "fit", "posterior"):
             from estimators.morph import detect_image
 
             det = detect_image(
                 str(src), range_extent=r_ext, angle_extent=a_ext, known_count=known_count
             )
+            if method != "morph" and len(det):
+                from estimators.local_fit import fit_local, sample_local
+                from rotsim.beam import beam_fit_result
+
+                fit = fit_local(ds, det, beam_width_deg=float(beam_fit_result()["hpbw_deg"]))
+                det = fit.to_frame() if method == "fit" else sample_local(ds, fit)
         else:
             from estimators.cfar import detect_cfar
 
@@ -308,7 +324,12 @@ def estimate_file(
         elif method in ("fit", "posterior"):
             from estimators.refine import detect_refined
 
-            det = detect_refined(ds, method=method)
+            corner_png = (
+                out.with_name(f"{out.stem}_corner{corner}.png") if corner is not None else None
+            )
+            det = detect_refined(ds, method=method, corner=corner, corner_path=corner_png)
+            if corner_png is not None:
+                paths["corner"] = corner_png
         else:
             from estimators.cfar import detect_cfar
 
@@ -327,4 +348,4 @@ def estimate_file(
     png = render_figure(
         ds, out.with_suffix(".png"), title=f"{method}: {len(det)} detections", annotate=marks
     )
-    return {"detections": out, "png": png}
+    return {"detections": out, "png": png, **paths}

@@ -83,9 +83,35 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     for r, a, _ in TRUTH:
         near = (abs(det["range_m"] - r) < 0.1) & (abs(det["angle_deg"] - a) < 2.0)
         assert near.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
-    # an image cannot be fitted: the error says why and what to run instead
+    # an image is fitted in dB: without the colour bar's values the error says what to give
     img = tmp_path / "fig.png"
     img.write_bytes(b"\x89PNG\r\n")
     assert main(["estimate", str(img), "--method", "fit", "--out", str(tmp_path / "x.csv")]) == 2
     err = capsys.readouterr().err
-    assert "is an image" in err and "morph or cfar" in err and "Traceback" not in err
+    assert "--value-range V0 V1" in err and "Traceback" not in err
+    # a corner plot needs the posterior
+    args = ["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--corner", "0"]
+    assert main([*args, "--out", str(tmp_path / "y.csv")]) == 2
+    assert "--corner needs --method posterior" in capsys.readouterr().err
+
+
+def test_estimate_fits_the_real_figure(tmp_path, shared_data, capsys):
+    """rotsim estimate on the real AWR1843 image with --method posterior: the local model's
+    intervals in detections.csv, the visible persons inside 0.4 m and 4.5 deg."""
+    import pandas as pd
+
+    image = shared_data / "awr1843-rotating" / "case_a_heatm.jpg"
+    out = tmp_path / "det.csv"
+    args = ["estimate", str(image), "--method", "posterior", "--out", str(out)]
+    ext = ["--range-extent", "-0.1042", "26.1042", "--angle-extent", "0.1807", "180.0294"]
+    from estimators.posterior import ChainTooShortWarning
+
+    # the near-range edge's spurious detection has a wandering posterior: it says so
+    with pytest.warns(ChainTooShortWarning):
+        assert main([*args, *ext, "--value-range", "46.1645", "52.6242"]) == 0
+    det = pd.read_csv(out)
+    det = det[det.fit_ok]
+    for r, a in [(7.0, 30.0), (9.0, 60.0), (11.0, 90.0), (13.0, 120.0)]:
+        d = (abs(det.range_m - r) <= 0.4) & (abs(det.angle_deg - a) <= 4.5)
+        assert d.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
+    assert {"range_lo", "range_hi", "angle_lo", "angle_hi", "tau"} <= set(det.columns)

@@ -357,7 +357,7 @@ def sample_local(
             steps=steps,
             burn=burn,
             seed=int(gen.integers(2**31 - 1)),
-            min_steps=min_steps,
+            min_steps=max(min(min_steps, steps), burn + 1),
             laplace=(centre[free], 1.5**2 * cov) if good else None,
         )
         s = chain.samples

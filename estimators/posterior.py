@@ -411,7 +411,7 @@ def sample_posterior(
     walkers: int = 16,
     steps: int = 2500,
     burn: int = 300,
-    min_steps: int = 1000,
+    min_steps: int | None = 1000,
     key: jax.Array | None = None,
     window_m: float = 0.8,
     window_deg: float = 20.0,
@@ -427,8 +427,8 @@ def sample_posterior(
         From :func:`estimators.fit.fit_map` on ``ds`` (same ``radar``).
     walkers, steps, burn, min_steps : int
         emcee walkers per parameter group of 4; at most ``steps`` per walker, stopping from
-        ``min_steps`` on once the kept chain is 50 autocorrelation times long
-        (:func:`run_emcee`); ``burn`` steps discarded.
+        ``min_steps`` (at most ``steps``; None: always ``steps``) on once the kept chain is 50
+        autocorrelation times long (:func:`run_emcee`); ``burn`` steps discarded.
     key : jax.random key, optional
         Seeds the walkers and emcee (default ``jax.random.key(0)``).
     window_m, window_deg : float
@@ -571,7 +571,7 @@ def sample_posterior(
             steps=steps,
             burn=burn,
             seed=seed,
-            min_steps=min_steps,
+            min_steps=None if min_steps is None else max(min(min_steps, steps), burn + 1),
             laplace=(centre, LAPLACE_INFLATE**2 * cov),
         )
         for j, t in enumerate(members):

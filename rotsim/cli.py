@@ -82,8 +82,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--packet-bytes",
         type=_positive,
-        default=1456,
-        help="data bytes per packet with --packets (DCA1000: 1456)",
+        default=None,
+        help="data bytes per packet with --packets (default 1456, the DCA1000's)",
     )
     c.add_argument(
         "--config",
@@ -257,8 +257,10 @@ def _process(args: argparse.Namespace) -> int:
     paths = [str(p) for p in args.capture]
     if args.setup is not None:
         return _process_setup(args, cfg, paths)
-    if args.dca_config is not None or args.packets:
-        raise ConfigError("--dca-config and --packets need --setup (the set-up file)")
+    if args.dca_config is not None or args.packets or args.packet_bytes is not None:
+        raise ConfigError(
+            "--dca-config, --packets and --packet-bytes need --setup (the set-up file)"
+        )
     if args.frames:
         cfg = cfgmod.replace(cfg, frames=args.frames)
     else:
@@ -290,6 +292,8 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
 
     if args.layout is not None:
         raise ConfigError("--layout and --setup: the set-up's laneEn gives the layout; drop one")
+    if args.packet_bytes is not None and not args.packets:
+        raise ConfigError("--packet-bytes without --packets: the capture has no packet headers")
     setup = read_setup(args.setup, dca_config=args.dca_config)
     ds = process_setup_capture(
         paths if len(paths) > 1 else paths[0],
@@ -301,7 +305,7 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
         chunk=args.chunk,
         progress=not args.quiet,
         packets=args.packets,
-        packet_bytes=args.packet_bytes,
+        packet_bytes=args.packet_bytes or 1456,
     )
     save_map(ds, args.out)
     packets = json.loads(ds.attrs["config"]).get("packets")

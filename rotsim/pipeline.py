@@ -281,6 +281,11 @@ def estimate_file(
     suffix = src.suffix.lower()
     if corner is not None and method != "posterior":
         raise ValueError(f"--corner needs --method posterior (got --method {method})")
+    if corner is not None and suffix != ".nc":
+        raise ValueError(
+            f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
+            "corner plot yet"
+        )
     paths: dict[str, Path] = {}
     if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior") and value_range is None:
         raise ValueError(

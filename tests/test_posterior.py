@@ -124,5 +124,14 @@ def test_posterior_of_a_fitted_scene_covers_the_truth(tmp_path):
     gn = np.sqrt(np.diagonal(sol.covariance, axis1=1, axis2=2))[order]
     ratio = t["angle_sd"].to_numpy() / gn[:, 1]
     assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    # only the chosen target sampled: the same draws for it (its key is its own), NaN elsewhere
+    one = posterior.sample_posterior(ds, sol, radar=radar, targets=[int(order[0])]).to_frame()
+    others = [i for i in range(len(one)) if i != int(order[0])]
+    if [int(order[0])] in post.groups:
+        assert one.range_m.iloc[int(order[0])] == t.range_m.iloc[0]
+    assert np.isfinite(one.range_lo.iloc[int(order[0])])
+    assert one.iloc[others][["range_m", "angle_lo", "tau"]].isna().all().all()
+    with pytest.raises(ValueError, match=r"targets \[7\] are not fitted targets"):
+        posterior.sample_posterior(ds, sol, radar=radar, targets=[7])
     png = posterior.corner_plot(post, 0, tmp_path / "corner.png", truth=want[0])
     assert Path(png).stat().st_size > 10_000

@@ -144,8 +144,14 @@ def test_reads_the_paper_chirp_from_a_mmwave_studio_export(tmp_path):
         (f"{PROFILE}.numAdcSamples", None, r"rlProfileCfg_t\.numAdcSamples is missing"),
         (f"{PROFILE}.numAdcSamples", "256", r"numAdcSamples is '256', expected an integer"),
         (f"{PROFILE}.freqSlopeConst_MHz_usec", True, r"freqSlopeConst_MHz_usec is true"),
-        (f"{FMT}.adcBits", 3, r"adcBits is 3, expected 0, 1 or 2"),
-        (f"{FMT}.chInterleave", 0, r"chInterleave is 0, expected 1"),
+        (f"{FMT}.adcBits", 3, r"b2AdcBits is 2 but .*adcBits is 3"),
+        (
+            "mmWaveDevices.0.rfConfig.rlAdcOutCfg_t.fmt.b2AdcBits",
+            3,
+            r"b2AdcBits is 3 but .*adcBits is 2: expected the same",
+        ),
+        (f"{FMT}.chInterleave", 0, r"chInterleave is 0 with 2 lanes .* expected 1"),
+        (f"{PROFILE}.digOutSampleRate", 0, r"rlProfileCfg_t\.digOutSampleRate is 0\.0, expected"),
         (f"{FMT}.rxChannelEn", "0x3", r"rxChannelEn is 0x3 but .* is 0xf"),
         (
             "mmWaveDevices.0.rawDataCaptureConfig.rlDevLaneEnable_t.laneEn",
@@ -162,6 +168,27 @@ def test_reads_the_paper_chirp_from_a_mmwave_studio_export(tmp_path):
 def test_bad_fields_are_named(tmp_path, path, value, message):
     with pytest.raises(CaptureError, match=message):
         read_setup(_write(tmp_path, _edit(path, value)))
+
+
+def test_reads_a_four_lane_awr2243_export(tmp_path):
+    """AWR1243/2243 on 4 LVDS lanes: interleaved (chInterleave 0), 12 bits, the ADC format only
+    in rlAdcOutCfg_t (as TI's reader takes it)."""
+    doc = copy.deepcopy(MMWAVE_JSON)
+    dev = doc["mmWaveDevices"][0]
+    dev["rawDataCaptureConfig"]["rlDevLaneEnable_t"]["laneEn"] = "0xF"
+    fmt = dev["rawDataCaptureConfig"]["rlDevDataFmtCfg_t"]
+    fmt["chInterleave"] = 0
+    del fmt["adcFmt"], fmt["adcBits"]
+    dev["rfConfig"]["rlAdcOutCfg_t"]["fmt"]["b2AdcBits"] = 0
+    s = read_setup(_write(tmp_path, doc))
+    assert (s.lanes, s.layout, s.adc_bits, s.complex_adc) == (4, "4lane", 12, True)
+    fmt["chInterleave"] = 1
+    with pytest.raises(CaptureError, match=r"chInterleave is 1 with 4 lanes .* expected 0"):
+        read_setup(_write(tmp_path, doc))
+    del dev["rfConfig"]["rlAdcOutCfg_t"]["fmt"]["b2AdcBits"]
+    fmt["chInterleave"] = 0
+    with pytest.raises(CaptureError, match=r"b2AdcBits is missing \(and so is .*adcBits\)"):
+        read_setup(_write(tmp_path, doc))
 
 
 def test_dca_config_must_agree(tmp_path):

@@ -12,11 +12,14 @@ mmWave Studio export :func:`read_setup` takes, for the first device:
   (chirps per frame = loops x chirps per loop), ``numFrames`` (0: until stopped, then the
   file's size decides) and ``framePeriodicity_msec``;
 - the channels, from ``rfConfig.rlChanCfg_t``: ``rxChannelEn`` and ``txChannelEn`` bit masks;
+- the ADC format, from ``rfConfig.rlAdcOutCfg_t.fmt``: ``b2AdcOutFmt`` (0: real, 1: complex)
+  and ``b2AdcBits`` (0/1/2: 12/14/16 bits), cross-checked against ``adcFmt``/``adcBits`` of
+  ``rawDataCaptureConfig.rlDevDataFmtCfg_t`` where those are present;
 - the words, from ``rawDataCaptureConfig``: ``rlDevDataFmtCfg_t.iqSwapSel`` (0: I first),
-  ``chInterleave`` (1: non-interleaved, the only order the DCA1000's LVDS lanes carry),
-  ``adcFmt`` (0: real, 1: complex), ``adcBits`` (0/1/2: 12/14/16 bits) and
-  ``rlDevLaneEnable_t.laneEn`` (0x3: 2 lanes, the xWR16xx/18xx layout; 0xF: 4 lanes, one
-  receiver per lane, the AWR1243/2243 layout).
+  ``chInterleave`` and ``rlDevLaneEnable_t.laneEn``: 0xF (4 lanes, AWR1243/2243) with
+  ``chInterleave`` 0 (interleaved: per sample, I of every receiver then Q), or 0x3 (2 lanes,
+  xWR16xx/18xx) with ``chInterleave`` 1 (non-interleaved: per chirp, receiver blocks), the
+  pairs TI's own raw-data reader accepts.
 
 The DCA1000's own ``cf.json`` (optional) is checked against it: ``lvdsMode`` (1: 4 lanes,
 2: 2 lanes) and ``dataFormatMode`` (1/2/3: 12/14/16 bits) must agree, ``maxRecFileSize_MB``
@@ -260,20 +263,21 @@ def read_setup(
     fmt = f"{dev}.rawDataCaptureConfig.rlDevDataFmtCfg_t"
     lane = f"{dev}.rawDataCaptureConfig.rlDevLaneEnable_t.laneEn"
 
-    def positive(value: float, name: str) -> float:
+    def positive(field: str, kind: str = "number") -> float:
+        value = r.get(doc, field, kind)
         if value <= 0:
-            raise CaptureError(f"{path}: {name} is {value}, expected a positive number")
+            raise CaptureError(f"{path}: {field} is {value}, expected a positive number")
         return value
 
-    f0 = positive(r.get(doc, f"{prof}.startFreqConst_GHz", "number"), "startFreqConst_GHz")
+    f0 = positive(f"{prof}.startFreqConst_GHz")
     slope = r.get(doc, f"{prof}.freqSlopeConst_MHz_usec", "number")
     if slope == 0:
         raise CaptureError(f"{path}: {prof}.freqSlopeConst_MHz_usec is 0, expected a slope")
     idle = r.get(doc, f"{prof}.idleTimeConst_usec", "number")
     adc_start = r.get(doc, f"{prof}.adcStartTimeConst_usec", "number")
-    ramp_end = positive(r.get(doc, f"{prof}.rampEndTime_usec", "number"), "rampEndTime_usec")
-    samples = int(positive(r.get(doc, f"{prof}.numAdcSamples", "int"), "numAdcSamples"))
-    rate_ksps = positive(r.get(doc, f"{prof}.digOutSampleRate", "number"), "digOutSampleRate")
+    ramp_end = positive(f"{prof}.rampEndTime_usec")
+    samples = int(positive(f"{prof}.numAdcSamples", "int"))
+    rate_ksps = positive(f"{prof}.digOutSampleRate")
     hpf1 = r.get(doc, f"{prof}.hpfCornerFreq1", "int", default=0)
     hpf2 = r.get(doc, f"{prof}.hpfCornerFreq2", "int", default=0)
     for name, code, table in (("hpfCornerFreq1", hpf1, HPF1_HZ), ("hpfCornerFreq2", hpf2, HPF2_HZ)):
@@ -287,13 +291,11 @@ def read_setup(
         raise CaptureError(
             f"{path}: {frame}.chirpStartIdx/chirpEndIdx are {c0}/{c1}, expected 0 <= start <= end"
         )
-    loops = int(positive(r.get(doc, f"{frame}.numLoops", "int"), "numLoops"))
+    loops = int(positive(f"{frame}.numLoops", "int"))
     n_frames = r.get(doc, f"{frame}.numFrames", "int")
     if n_frames < 0:
         raise CaptureError(f"{path}: {frame}.numFrames is {n_frames}, expected >= 0")
-    period = positive(
-        r.get(doc, f"{frame}.framePeriodicity_msec", "number"), "framePeriodicity_msec"
-    )
+    period = positive(f"{frame}.framePeriodicity_msec")
 
     rx_mask = r.get(doc, f"{chan}.rxChannelEn", "mask")
     tx_mask = r.get(doc, f"{chan}.txChannelEn", "mask")
@@ -312,30 +314,56 @@ def read_setup(
         )
     iq_swap = r.get(doc, f"{fmt}.iqSwapSel", "int")
     interleave = r.get(doc, f"{fmt}.chInterleave", "int")
-    adc_fmt = r.get(doc, f"{fmt}.adcFmt", "int")
-    adc_bits_code = r.get(doc, f"{fmt}.adcBits", "int")
     lanes_mask = r.get(doc, lane, "mask")
     if iq_swap not in (0, 1):
         raise CaptureError(f"{path}: {fmt}.iqSwapSel is {iq_swap}, expected 0 (I first) or 1")
-    if interleave != 1:
-        raise CaptureError(
-            f"{path}: {fmt}.chInterleave is {interleave}, expected 1 (non-interleaved): the "
-            "DCA1000's LVDS capture carries non-interleaved data; capture again with 1"
-        )
+    # the ADC format: rfConfig.rlAdcOutCfg_t.fmt (what the device ran), cross-checked against
+    # rlDevDataFmtCfg_t where an export repeats it there
+    adc_out = f"{dev}.rfConfig.rlAdcOutCfg_t.fmt"
+    adc_fmt = r.get(doc, f"{adc_out}.b2AdcOutFmt", "int", default=None)
+    adc_bits_code = r.get(doc, f"{adc_out}.b2AdcBits", "int", default=None)
+    for name, alt, value in (
+        ("b2AdcOutFmt", "adcFmt", adc_fmt),
+        ("b2AdcBits", "adcBits", adc_bits_code),
+    ):
+        other = r.get(doc, f"{fmt}.{alt}", "int", default=None)
+        if value is None and other is None:
+            raise CaptureError(
+                f"{path}: {adc_out}.{name} is missing (and so is {fmt}.{alt}): the set-up needs "
+                "the ADC format"
+            )
+        if value is not None and other is not None and value != other:
+            raise CaptureError(
+                f"{path}: {adc_out}.{name} is {value} but {fmt}.{alt} is {other}: expected the "
+                "same ADC format in both"
+            )
+    adc_fmt = adc_fmt if adc_fmt is not None else r.get(doc, f"{fmt}.adcFmt", "int")
+    if adc_bits_code is None:
+        adc_bits_code = r.get(doc, f"{fmt}.adcBits", "int")
     if adc_fmt not in (0, 1):
         raise CaptureError(
-            f"{path}: {fmt}.adcFmt is {adc_fmt}, expected 0 (real) or 1 (complex 1x); complex 2x "
-            "(image band) is not read"
+            f"{path}: {adc_out}.b2AdcOutFmt is {adc_fmt}, expected 0 (real) or 1 (complex 1x); "
+            "complex 2x (image band) is not read"
         )
     if adc_bits_code not in ADC_BITS:
         raise CaptureError(
-            f"{path}: {fmt}.adcBits is {adc_bits_code}, expected 0, 1 or 2 (12, 14, 16 bits)"
+            f"{path}: {adc_out}.b2AdcBits is {adc_bits_code}, expected 0, 1 or 2 (12, 14, 16 bits)"
         )
     lanes = len(_bits(lanes_mask))
     if lanes_mask not in (0x3, 0xF):
         raise CaptureError(
             f"{path}: {lane} is {lanes_mask:#x}, expected 0x3 (2 lanes, xWR16xx/18xx) or "
             "0xF (4 lanes, AWR1243/2243)"
+        )
+    # the word orders this reader knows, as TI's own raw-data reader pairs them: 4 lanes
+    # interleaved (per sample: I of every receiver, then Q), 2 lanes non-interleaved
+    want = 0 if lanes == 4 else 1
+    if interleave != want:
+        order = "interleaved" if want == 0 else "non-interleaved"
+        raise CaptureError(
+            f"{path}: {fmt}.chInterleave is {interleave} with {lanes} lanes ({lane} "
+            f"{lanes_mask:#x}), expected {want} ({order}, the order a {lanes}-lane DCA1000 "
+            "capture of that device family carries)"
         )
     if lanes == 4 and len(rx_ch) != 4:
         raise CaptureError(
@@ -520,7 +548,12 @@ def setup_dict(
                         "txChannelEn": "0x1",
                         "cascading": 0,
                     },
-                    "rlAdcOutCfg_t": {"fmt": {"b2AdcBits": 2, "b2AdcOutFmt": int(complex_adc)}},
+                    "rlAdcOutCfg_t": {
+                        "fmt": {
+                            "b2AdcBits": {12: 0, 14: 1, 16: 2}[cfg.adc_bits],
+                            "b2AdcOutFmt": int(complex_adc),
+                        }
+                    },
                     "rlProfiles": [
                         {
                             "rlProfileCfg_t": {
@@ -555,7 +588,7 @@ def setup_dict(
                 "rawDataCaptureConfig": {
                     "rlDevDataFmtCfg_t": {
                         "iqSwapSel": int(iq_swap),
-                        "chInterleave": 1,
+                        "chInterleave": 0 if lanes == 4 else 1,
                         "rxChannelEn": f"{rx_mask:#x}",
                         "adcFmt": int(complex_adc),
                         "adcBits": {12: 0, 14: 1, 16: 2}[cfg.adc_bits],

@@ -473,31 +473,19 @@ def sample_posterior(
     fov_hi = float(cfg.start_deg) + float(cfg.fov_deg) + _beamwidth_deg(radar)
     dr = float(cfgmod.range_bin(cfg))
     rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
-    win_f_pad = jnp.asarray(_pad_idx(win.frames, size))
-    win_b_pad = jnp.asarray(_pad_idx(win.bins, size))
-    # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
-    w_fit = np.asarray(
-        fitmod._all_weights(
-            problem,
-            theta,
-            jnp.asarray(params[:, 3]),
-            win_f_pad,
-            win_b_pad,
-            jnp.asarray(win_n_all),
-            jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)])),
-        )
+    # every window, padded: its frames, bins, neighbours and the fit's log floor
+    padded = (
+        jnp.asarray(params[:, 3]),
+        jnp.asarray(_pad_idx(win.frames, size)),
+        jnp.asarray(_pad_idx(win.bins, size)),
+        jnp.asarray(win_n_all),
     )
+    # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
+    mismatch = jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)]))
+    w_fit = np.asarray(fitmod._all_weights(problem, theta, *padded, mismatch))
     mult_all = np.ones_like(w_fit)
     mult_all[:n] = _overlap(win, np.arange(n), data.shape)
-    jx, jf = _window_jacobians(
-        problem,
-        theta,
-        jnp.asarray(params[:, 3]),
-        win_f_pad,
-        win_b_pad,
-        jnp.asarray(win_n_all),
-        jnp.asarray(w_fit * mult_all),
-    )
+    jx, jf = _window_jacobians(problem, theta, *padded, jnp.asarray(w_fit * mult_all))
     fisher = _fisher(np.asarray(jx, dtype=float), np.asarray(jf, dtype=float), win_n_all, n)
     groups = _groups(win, fisher)
     if targets is not None:

@@ -30,13 +30,13 @@ def test_hdi_of_known_distributions():
         posterior.hdi(x, 1.5)
 
 
-def test_emcee_matches_the_analytic_linear_gaussian_posterior():
-    """y = A theta + noise, Gaussian prior: the posterior is Gaussian with known mean and cov."""
-    rng = np.random.default_rng(7)
+def _linear_gaussian(seed: int):
+    """y = A theta + noise with a Gaussian prior: its vectorised log posterior, the analytic
+    posterior mean and covariance, and the generator for the walkers' start."""
+    rng = np.random.default_rng(seed)
     a = rng.normal(size=(30, 3))
-    theta_true = np.array([0.5, -1.0, 2.0])
     sigma, prior_sd = 0.5, 3.0
-    y = a @ theta_true + sigma * rng.normal(size=30)
+    y = a @ np.array([0.5, -1.0, 2.0]) + sigma * rng.normal(size=30)
     prec = a.T @ a / sigma**2 + np.eye(3) / prior_sd**2
     cov = np.linalg.inv(prec)
     mean = cov @ (a.T @ y / sigma**2)
@@ -47,6 +47,12 @@ def test_emcee_matches_the_analytic_linear_gaussian_posterior():
         r = (yj[None, :] - p @ aj.T) / sigma
         return -0.5 * jnp.sum(r * r, axis=1) - 0.5 * jnp.sum(p * p, axis=1) / prior_sd**2
 
+    return log_prob, mean, cov, rng
+
+
+def test_emcee_matches_the_analytic_linear_gaussian_posterior():
+    """y = A theta + noise, Gaussian prior: the posterior is Gaussian with known mean and cov."""
+    log_prob, mean, cov, rng = _linear_gaussian(7)
     p0 = mean + 0.01 * rng.normal(size=(16, 3))
     chain = posterior.run_emcee(log_prob, p0, steps=4000, burn=500, seed=3)
     assert not chain.short
@@ -64,22 +70,10 @@ def test_laplace_proposals_keep_the_chain_exact_even_when_the_approximation_is_o
     """Independence proposals from a t about a shifted, mis-scaled 'Laplace' mean and
     covariance: the Hastings factor must still give the analytic posterior; and a good
     approximation must cut the autocorrelation time."""
-    rng = np.random.default_rng(11)
-    a = rng.normal(size=(30, 3))
-    sigma, prior_sd = 0.5, 3.0
-    y = a @ np.array([0.5, -1.0, 2.0]) + sigma * rng.normal(size=30)
-    prec = a.T @ a / sigma**2 + np.eye(3) / prior_sd**2
-    cov = np.linalg.inv(prec)
-    mean = cov @ (a.T @ y / sigma**2)
-    aj, yj = jnp.asarray(a), jnp.asarray(y)
-
-    @jax.jit
-    def log_prob(p):
-        r = (yj[None, :] - p @ aj.T) / sigma
-        return -0.5 * jnp.sum(r * r, axis=1) - 0.5 * jnp.sum(p * p, axis=1) / prior_sd**2
-
+    log_prob, mean, cov, rng = _linear_gaussian(11)
     p0 = mean + 0.01 * rng.normal(size=(16, 3))
-    off = (mean + 0.7 * np.sqrt(np.diag(cov)), 2.5 * cov @ np.diag([1.0, 0.5, 2.0]))
+    scale = np.diag(np.sqrt([1.0, 0.5, 2.0]))
+    off = (mean + 0.7 * np.sqrt(np.diag(cov)), 2.5 * scale @ cov @ scale)
     chain = posterior.run_emcee(log_prob, p0, steps=4000, burn=500, seed=5, laplace=off)
     se = np.sqrt(np.diag(cov) / chain.ess)
     np.testing.assert_array_less(np.abs(chain.samples.mean(axis=0) - mean) / se, 4.0)

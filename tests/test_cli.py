@@ -36,6 +36,13 @@ def test_simulate_then_process_round_trip(tmp_path, capsys):
     again = load_map(tmp_path / "p.nc")
     np.testing.assert_array_equal(again.intensity.values, sim.intensity.values)
     np.testing.assert_array_equal(again.range_m.values, sim.range_m.values)
+    # and with the mmWave Studio set-up written beside it, as a user's real capture comes
+    setup = out / "adc_data.mmwave.json"
+    assert setup.is_file()
+    args = ["process", str(out / "adc_data.bin"), "--setup", str(setup), "--out"]
+    assert main([*args, str(tmp_path / "s.nc"), "--quiet"]) == 0
+    via_setup = load_map(tmp_path / "s.nc")
+    np.testing.assert_allclose(via_setup.intensity.values, sim.intensity.values, rtol=1e-5)
 
 
 def test_simulate_unknown_case_is_one_line_error(tmp_path, capsys):

@@ -39,6 +39,7 @@ import pandas as pd
 import xarray as xr
 
 from estimators.posterior import hdi, run_emcee
+from estimators.refine import Z90
 from rotsim.dataset import check_map
 
 __all__ = ["LOCAL_COLUMNS", "LocalFit", "fit_local", "sample_local"]
@@ -62,7 +63,6 @@ LOCAL_COLUMNS = [
     "fit_ok",
 ]
 FOUR_LN2 = 4.0 * math.log(2.0)
-Z90 = 1.6448536269514722
 
 
 @dataclass

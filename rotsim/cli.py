@@ -287,6 +287,7 @@ def _process(args: argparse.Namespace) -> int:
 
 def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
     from rotsim.dataset import save_map
+    from rotsim.io.packets import PACKET_BYTES
     from rotsim.io.setup import read_setup
     from rotsim.pipeline import process_setup_capture
 
@@ -305,7 +306,7 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
         chunk=args.chunk,
         progress=not args.quiet,
         packets=args.packets,
-        packet_bytes=args.packet_bytes or 1456,
+        packet_bytes=args.packet_bytes or PACKET_BYTES,
     )
     save_map(ds, args.out)
     packets = json.loads(ds.attrs["config"]).get("packets")

@@ -198,16 +198,16 @@ def process_setup_capture(
 
         size = stream.size
     else:
-        for p in files:
-            if not Path(p).is_file():
-                raise FileNotFoundError(f"capture file {str(p)!r} does not exist")
-        mm = [np.memmap(p, dtype=np.uint8, mode="r") for p in files]
-        starts = list(np.cumsum([0] + [m.size for m in mm[:-1]]))
+        sizes = [dca1000._file_size(Path(p)) for p in files]  # its missing-file errors
+        mm = [
+            np.memmap(p, dtype=np.uint8, mode="r") for p, n in zip(files, sizes, strict=True) if n
+        ]
+        starts = list(np.cumsum([0] + [int(n) for n in sizes if n][:-1]))
 
         def read(lo: int, hi: int) -> np.ndarray:
             return dca1000.read_span(mm, starts, lo, hi)
 
-        size = sum(m.size for m in mm)
+        size = sum(sizes)
     whole, rem = divmod(size, fb)
     if rem or whole == 0:
         hint = ""

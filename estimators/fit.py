@@ -35,7 +35,13 @@ The steps:
 5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
    target fitted once more with its neighbours at their new values: each target's optimistix
    result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
-   ``(J^T J)^-1`` come from this solve.
+   ``(J^T J)^-1`` come from this solve;
+6. the covariance scaled by the window's residual correlation area (:func:`correlation_area`):
+   the weights whiten each pixel, but the model mismatch (clutter, a person's several
+   scatterers, a car's extent) is structured, spread over a target's response, so neighbouring
+   residuals are alike and ``A`` correlated pixels carry the information of about one; without
+   the scaling the posterior's 90% intervals of the Table 2 scenes held 24% of the ranges.
+   On a map of the model plus its own noise the residuals are white and ``A`` is about 1.
 
 All targets are fitted at once in the sense that every window's model holds every target near
 it, but the solves are block-coordinate (each target's four parameters with its neighbours held,
@@ -73,6 +79,7 @@ __all__ = [
     "FIT_COLUMNS",
     "RESULT_NAMES",
     "FitSolution",
+    "correlation_area",
     "fit_map",
     "initial_detections",
     "map_data",
@@ -90,6 +97,7 @@ FIT_COLUMNS = [
     "rcs_sd",
     "chi2_dof",
     "delta_chi2",
+    "corr_area",
     "result",
     "result_name",
     "steps",
@@ -286,6 +294,57 @@ def _local_jtj(problem, theta, log_floor, value, win_f, win_b, win_n, data, weig
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
 
 
+@eqx.filter_jit
+def _residual_maps(problem, theta, log_floor, win_f, win_b, win_n, data, weight):
+    """Each window's weighted residuals ``(data - mean) * weight`` (frames, bins)."""
+
+    def one(t):
+        mean, _ = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
+        return (data[t] - mean) * weight[t]
+
+    return jax.vmap(one)(jnp.arange(theta.shape[0]))
+
+
+def correlation_length(resid: np.ndarray, axis: int) -> float:
+    """Integrated autocorrelation length (pixels, at least 1) of ``resid`` along ``axis``.
+
+    ``1 + 2 sum_k rho_k`` over lags 1, 2, ... up to the first non-positive correlation (the
+    initial-positive-sequence truncation: past it the estimates are noise); NaN pixels are
+    left out. White residuals give about 1.
+    """
+    x = np.moveaxis(np.asarray(resid, dtype=float), axis, -1)
+    x = x - np.nanmean(x)
+    var = np.nanmean(x * x)
+    if not np.isfinite(var) or var <= 0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, x.shape[-1] // 2):
+        rho = np.nanmean(x[..., lag:] * x[..., :-lag]) / var
+        if not np.isfinite(rho) or rho <= 0:
+            break
+        total += 2.0 * rho
+    return float(total)
+
+
+def correlation_area(resid: np.ndarray) -> float:
+    """Correlation area (pixels, at least 1) of a 2-D residual map: the product of its two
+    axes' :func:`correlation_length`, the number of pixels that make one independent sample.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> white = np.random.default_rng(0).normal(size=(200, 200))
+    >>> round(correlation_area(white), 1)
+    1.0
+    >>> smooth = np.repeat(np.repeat(white, 3, axis=0), 2, axis=1)  # blocks of 3 x 2 pixels
+    >>> round(correlation_area(smooth))  # lengths 1 + 2(2/3 + 1/3) = 3 and 1 + 2(1/2) = 2
+    6
+    """
+    if np.ndim(resid) != 2:
+        raise ValueError(f"resid has shape {np.shape(resid)}, expected a 2-D map")
+    return correlation_length(resid, 0) * correlation_length(resid, 1)
+
+
 @dataclass
 class FitSolution:
     """The fitted targets and how well the fit went.
@@ -294,7 +353,9 @@ class FitSolution:
     rotor axis, both physical (not the authors' axis labels); ``covariance`` is each target's
     Gauss-Newton covariance of (range, angle, rcs, log floor) in its window; ``result`` and
     ``steps`` the optimistix result code (names in :data:`RESULT_NAMES`) and step count of each
-    target's final solve; ``mismatch_var`` each window's model-mismatch variance.
+    target's final solve; ``mismatch_var`` each window's model-mismatch variance;
+    ``corr_area`` each window's residual correlation area in pixels (the covariance is already
+    scaled by it).
     """
 
     range_m: np.ndarray
@@ -309,6 +370,7 @@ class FitSolution:
     chi2_dof_total: float
     mismatch_var: np.ndarray
     fit_ok: np.ndarray
+    corr_area: np.ndarray | None = None
     windows: Windows | None = field(default=None, repr=False)
     mode: str = "reference"
     dropped: int = 0
@@ -335,6 +397,7 @@ class FitSolution:
                 "rcs_sd": sd[:, 2],
                 "chi2_dof": self.chi2_dof,
                 "delta_chi2": self.delta_chi2,
+                "corr_area": (np.ones(self.count) if self.corr_area is None else self.corr_area),
                 "result": self.result,
                 "result_name": self.result_name,
                 "steps": self.steps,
@@ -600,10 +663,14 @@ def fit_map(
         _local_jtj(problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight),
         dtype=np.float64,
     )
+    # 6. correlated residuals: A neighbouring pixels count as about one independent sample
+    resid = np.asarray(_residual_maps(problem, th, lf, win_f, win_b, win_n, wdata, weight))
+    live_w = np.asarray(weight) > 0
+    area = np.array([correlation_area(np.where(live_w[i], resid[i], np.nan)) for i in range(m)])
     cov = np.full((m, PARAMS, PARAMS), np.nan)
     for i in range(m):
         try:
-            cov[i] = np.linalg.inv(jtj[i])
+            cov[i] = np.linalg.inv(jtj[i]) * area[i]
         except np.linalg.LinAlgError:
             result[i] = RESULT_NAMES.index("singular")
     with_t, without = (
@@ -636,6 +703,7 @@ def fit_map(
         chi2_dof_total=chi2_total,
         mismatch_var=np.asarray(mismatch)[:m],
         fit_ok=ok,
+        corr_area=area,
         windows=Windows(win.frames[:m], win.bins[:m], win.data[:m]),
         mode=mode,
         dropped=dropped,

@@ -38,6 +38,7 @@ import optimistix as optx
 import pandas as pd
 import xarray as xr
 
+from estimators.fit import correlation_area
 from estimators.posterior import hdi, run_emcee
 from estimators.refine import Z90
 from rotsim.dataset import check_map
@@ -102,23 +103,6 @@ def _solve(p0, rr, aa, data, ok, sigma, fixed_w):
     res = _residuals(sol.value, args)
     jac = jax.jacfwd(_residuals)(sol.value, args)
     return sol.value, jnp.sum(res * res), sol.result._value, jac.T @ jac
-
-
-def _correlation_length(resid: np.ndarray, axis: int) -> float:
-    """Integrated autocorrelation length (pixels, at least 1) of ``resid`` along ``axis``:
-    1 + 2 x the sum of the correlation at lags 1, 2, ... up to its first non-positive one."""
-    x = np.moveaxis(resid, axis, -1)
-    x = x - np.nanmean(x)
-    var = np.nanmean(x * x)
-    if not np.isfinite(var) or var <= 0:
-        return 1.0
-    total = 1.0
-    for lag in range(1, x.shape[-1] // 2):
-        rho = np.nanmean(x[..., lag:] * x[..., :-lag]) / var
-        if not np.isfinite(rho) or rho <= 0:
-            break
-        total += 2.0 * rho
-    return float(total)
 
 
 def _config(ds: xr.Dataset) -> dict:
@@ -247,7 +231,7 @@ def fit_local(
         # image pixels are not independent (resampled, smoothed, JPEG): the residuals'
         # correlation area in pixels is how many of them make one independent sample
         resid = np.where(ok, d - np.asarray(_model(value, rr, aa, fixed_j)), np.nan)
-        area = _correlation_length(resid, 0) * _correlation_length(resid, 1)
+        area = correlation_area(resid)
         sigma *= math.sqrt(area)
         cov = np.linalg.pinv(jtj) * area
         value = np.asarray(value, dtype=float)

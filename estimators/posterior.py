@@ -5,7 +5,9 @@ target's range, angle, RCS and window floor with emcee's affine-invariant ensemb
 jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every walker).
 
 - Likelihood: the fit's weighted residuals (the model's own variance plus the window's mismatch
-  variance, held at the fit) over the target's window, Gaussian.
+  variance, held at the fit) over the target's window, Gaussian, tempered by the window's
+  residual correlation area (``FitSolution.corr_area``: correlated pixels are not independent
+  samples; the fit's covariance carries the same factor).
 - Groups: a target is sampled in its own window with its neighbours held at the fit; targets
   whose windows overlap *and* whose parameters are correlated are sampled jointly over the
   union of their windows (pixels in two windows counted once). Correlated: the pair's
@@ -482,7 +484,11 @@ def sample_posterior(
     )
     # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
     mismatch = jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)]))
-    w_fit = np.asarray(fitmod._all_weights(problem, theta, *padded, mismatch))
+    w_fit = np.array(fitmod._all_weights(problem, theta, *padded, mismatch))
+    # each window's likelihood tempered by its residual correlation area (the fit's
+    # covariance carries the same factor): A correlated pixels count as one sample
+    if solution.corr_area is not None:
+        w_fit[:n] /= np.sqrt(np.asarray(solution.corr_area, dtype=float))[:, None, None]
     mult_all = np.ones_like(w_fit)
     mult_all[:n] = _overlap(win, np.arange(n), data.shape)
     jx, jf = _window_jacobians(problem, theta, *padded, jnp.asarray(w_fit * mult_all))

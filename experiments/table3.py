@@ -300,10 +300,36 @@ def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> d
         "angle_error_bins": bins.to_dict(),
         "paper_angle_error_bins": PAPER_ANGLE_BINS,
     }
+    cover = interval_coverage(df)
+    if cover is not None:
+        summary["interval_coverage_90"] = cover
     write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     figures(out, df)
     print(report(summary, t3))
     return summary
+
+
+def interval_coverage(df: pd.DataFrame) -> dict | None:
+    """How many matched targets' measurable truth lies inside their 90% intervals, in range
+    and in angle (``None`` for methods without intervals): the check of the fit's and the
+    posterior's uncertainty (the goal is 80-97%)."""
+    if "range_lo" not in df:
+        return None
+    m = df[np.asarray(df["matched"], dtype=bool)]
+    out: dict = {"matched": len(m)}
+    for name, col in (("range", "range_m"), ("angle", "angle_deg")):
+        truth = np.asarray(m[f"true_measurable_{col}"], dtype=float)
+        lo = np.asarray(m[f"{name}_lo"], dtype=float)
+        hi = np.asarray(m[f"{name}_hi"], dtype=float)
+        has = np.isfinite(lo) & np.isfinite(hi)
+        inside = has & (lo <= truth) & (truth <= hi)
+        out[name] = {
+            "with_interval": int(has.sum()),
+            "covered": int(inside.sum()),
+            "fraction": float(inside.sum() / has.sum()) if has.any() else float("nan"),
+            "median_width": float(np.median(hi[has] - lo[has])) if has.any() else float("nan"),
+        }
+    return out
 
 
 def report(summary: dict, t3: pd.DataFrame) -> str:
@@ -330,6 +356,17 @@ def report(summary: dict, t3: pd.DataFrame) -> str:
         + "; paper "
         + " / ".join(str(v) for v in PAPER_ANGLE_BINS.values())
     )
+    cover = summary.get("interval_coverage_90")
+    if cover is not None:
+        lines.append(
+            "90% intervals holding the measurable truth: "
+            + "; ".join(
+                f"{k} {cover[k]['covered']}/{cover[k]['with_interval']} "
+                f"({cover[k]['fraction']:.0%}, median width {cover[k]['median_width']:.3g})"
+                for k in ("range", "angle")
+            )
+            + " (goal 80-97%)"
+        )
     return "\n".join(lines)
 
 

@@ -68,8 +68,44 @@ def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
     np.testing.assert_array_less(np.abs(got - want) / sd, 4.0)
     # the model's own noise: chi-square per degree of freedom near 1 in every window
     np.testing.assert_array_less(np.abs(sol.chi2_dof - 1.0), 0.25)
+    # ... and white residuals: no correlation-area inflation of the covariance
+    np.testing.assert_array_less(sol.corr_area, 1.3)
     table = sol.to_frame()
     assert list(table.columns) == fit.FIT_COLUMNS and len(table) == 4
+
+
+def test_correlated_residuals_widen_the_covariance_by_their_correlation_area():
+    """Noise averaged over 3 neighbouring frames (its SD kept): 1 + 2 (2/3 + 1/3) = 3 frames
+    make one independent sample, so the fit must find a correlation area near 3 and widen the
+    covariance by it, not count every pixel as independent."""
+    from rotsim import config as cfgmod
+    from rotsim.dataset import make_map
+
+    radar = Radar(config=CFG)
+    targets = expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2])
+    m = expected.expected_map(radar, targets, mode="reference")
+    mean, sd = np.asarray(m.mean, float), np.sqrt(np.asarray(m.variance, float))
+    rng = np.random.default_rng(5)
+    white = rng.normal(size=(CFG.rx, mean.shape[0] + 2, mean.shape[1]))
+    noise = (white[:, :-2] + white[:, 1:-1] + white[:, 2:]) / np.sqrt(3.0)
+    rng_ax, ang_ax = expected.axes(CFG, "reference")
+    ds = make_map(
+        np.where(sd > 0, mean + sd * noise, 0.0),
+        ang_ax,
+        rng_ax,
+        mode="reference",
+        quantity="normalised magnitude",
+        db=False,
+        config={"radar": cfgmod.to_dict(CFG), "window": None},
+    )
+    starts = to_labels(ds, TRUTH[:, :2])
+    sol = fit.fit_map(ds, pd.DataFrame(starts, columns=["range_m", "angle_deg"]), radar=radar)
+    assert sol.count == 4 and sol.corr_area is not None
+    # the noise alone gives 3.0 x 1.0 in these 89 x 9 windows; the fitted mean's own error,
+    # smooth over a target's response, adds a little (measured 3.7 on average); white
+    # residuals stay under 1.3 (the test above)
+    assert np.mean(sol.corr_area) == pytest.approx(3.0, abs=1.0)
+    np.testing.assert_array_less(1.8, sol.corr_area)
 
 
 def test_a_fit_that_runs_out_of_steps_is_reported_and_can_raise():

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 from scipy.ndimage import gaussian_filter
 
-from estimators.local_fit import _correlation_length, fit_local, sample_local
+from estimators.fit import correlation_length
+from estimators.local_fit import fit_local, sample_local
 from rotsim.dataset import make_map
 
 R = np.linspace(0.0, 12.0, 241)  # 0.05 m pixels
@@ -36,10 +37,10 @@ START = pd.DataFrame({"range_m": [6.0], "angle_deg": [57.0]})
 def test_correlation_length_of_white_and_smoothed_noise():
     rng = np.random.default_rng(0)
     white = rng.normal(size=(200, 200))
-    assert _correlation_length(white, 0) == pytest.approx(1.0, abs=0.1)
+    assert correlation_length(white, 0) == pytest.approx(1.0, abs=0.1)
     # a Gaussian filter of SD s makes the integrated correlation length 2 sqrt(pi) s
     smooth = gaussian_filter(white, 3.0)
-    assert _correlation_length(smooth, 1) == pytest.approx(2 * np.sqrt(np.pi) * 3.0, rel=0.15)
+    assert correlation_length(smooth, 1) == pytest.approx(2 * np.sqrt(np.pi) * 3.0, rel=0.15)
 
 
 @pytest.mark.parametrize("smooth_px", [0.0, 2.0])

@@ -294,15 +294,40 @@ def signal_power(
 
     Scatterers add in power, so targets held fixed (a posterior's neighbours) can be computed
     once and added to the power of those that vary (see :func:`map_from_power`)."""
+    return scatterer_power(
+        radar,
+        scatterers(radar.config, targets, quad),
+        mode=mode,
+        window_name=window_name,
+        frames=frames,
+        bins=bins,
+        leakage=leakage,
+    )
+
+
+def scatterer_power(
+    radar: Radar,
+    scat: Scatterers,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    frames: Array | None = None,
+    bins: Array | None = None,
+    leakage: bool = True,
+    power_factor: Array | None = None,
+) -> Float[Array, "frames bins"]:
+    """:func:`signal_power` of any scatterers (a scene's bodies from
+    :func:`rotsim.targets.scene_scatterers`, heights and aspect-dependent RCS included), each
+    scatterer's power times ``power_factor`` (per scatterer, default 1: a Swerling draw)."""
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
     _, fft_bins = _map_bins(cfg, mode, bins)
     times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
-    scat = scatterers(cfg, targets, quad)
     e = echomod.echoes(cfg, radar.beam, scat, times)
-    signal = tone_power(cfg, e.amplitude, e.delay_s, win, fft_bins)  # (frames, bins)
+    amp = e.amplitude if power_factor is None else e.amplitude * jnp.sqrt(power_factor)
+    signal = tone_power(cfg, amp, e.delay_s, win, fft_bins)  # (frames, bins)
     if leakage:  # its sidelobes reach every bin
         signal = signal + leakage_power(radar, win)[fft_bins][None, :]
     return signal
@@ -323,9 +348,8 @@ def map_from_power(
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
-    index, fft_bins = _map_bins(cfg, mode, bins)
-    wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
-    sigma2 = floor_scale * wsum2 * noise_floor(radar)[fft_bins]  # E|FFT(noise)|^2 per bin
+    index, _ = _map_bins(cfg, mode, bins)
+    sigma2 = floor_scale * noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
     chirps = cfg.chirps
     if mode == "calibrated":
         norm = float(np.sum(maps.window(win, cfg.samples))) ** 2
@@ -339,6 +363,18 @@ def map_from_power(
         m1, var = m1 / peak, var / peak**2
     zero = index < maps.REFERENCE_ZERO
     return ExpectedMap(mean=jnp.where(zero, 0.0, m1), variance=jnp.where(zero, 0.0, var))
+
+
+def noise_power_per_bin(
+    radar: Radar, *, mode: str = "reference", window_name: str = "hann", bins: Array | None = None
+) -> Float[Array, " bins"]:
+    """``E|FFT(noise)|^2`` of one chirp in each of the mode's map bins (FFT counts^2): the
+    floor of :func:`rotsim.signal.noise_floor` times the window's energy."""
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = _map_bins(cfg, mode, bins)
+    wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
+    return wsum2 * noise_floor(radar)[fft_bins]
 
 
 def axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
@@ -362,26 +398,8 @@ def physical_axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
 def sample_map(radar: Radar, targets: MapTargets, key: jax.Array, *, mode: str = "reference"):
     """A map drawn from the model: every receiver's expected map plus Gaussian noise of the
     model's variance (receiver r from ``fold_in(key, r)``), as a map Dataset with the mode's
-    axes and the radar's configuration. The map-domain simulator: no IF signal, no clutter."""
-    from rotsim.dataset import make_map
+    axes and the radar's configuration. :func:`rotsim.mapsim.simulate_map` with
+    ``noise='gaussian'``; its default draws the chirps' exact statistics."""
+    from rotsim import mapsim
 
-    cfg = radar.config
-    m = expected_map(radar, targets, mode=mode)
-    mean, sd = np.asarray(m.mean, float), np.sqrt(np.asarray(m.variance, float))
-    noise = np.stack(
-        [
-            np.asarray(jax.random.normal(jax.random.fold_in(key, r), mean.shape))
-            for r in range(cfg.rx)
-        ]
-    )
-    rng, ang = axes(cfg, mode)
-    quantity = {"reference": "normalised magnitude", "magnitude": "magnitude"}.get(mode, "power")
-    return make_map(
-        np.where(sd > 0, mean + sd * noise, 0.0),
-        ang,
-        rng,
-        mode=mode,
-        quantity=quantity,
-        db=False,
-        config={"radar": cfgmod.to_dict(cfg), "window": "hann" if mode == "calibrated" else None},
-    )
+    return mapsim.simulate_map(radar, targets, key, mode=mode, noise="gaussian")

@@ -1,0 +1,173 @@
+"""The map-domain simulator: a sweep's range-angle map drawn without the IF signal.
+
+The IF simulator (:func:`rotsim.signal.simulate` and :func:`rotsim.maps.range_angle_map`)
+synthesises every chirp's samples and transforms them; a parameter sweep needs thousands of
+maps. :func:`simulate_map` draws the same map from the expected signal power of each pixel
+(:func:`rotsim.expected.scatterer_power`, the physics the IF simulator uses) and the noise the
+FFT leaves in each bin:
+
+- ``noise="chirps"`` (default): per receiver, frame and chirp, each bin holds
+  ``s + n`` with ``|s|^2`` the pixel's signal power and ``n`` complex Gaussian of the bin's
+  noise power (:func:`rotsim.expected.noise_power_per_bin`); the map is the chirp mean of
+  ``|s + n|`` (``reference``, divided by the leakage peak, and ``magnitude``) or of
+  ``|s + n|^2`` (``calibrated``, divided by the window's gain). That is the distribution of a
+  point target's pixel exactly (a Rice variable's mean over chirps, a non-central chi-square),
+  skew at low SNR and few chirps included;
+- ``noise="gaussian"``: the expected map plus Gaussian noise of its variance on each
+  receiver (receiver ``r`` from ``fold_in(key, r)``), right by the central limit theorem when
+  the chirps are many; :func:`rotsim.expected.sample_map` is this.
+
+What it leaves out, by design: clutter and bright static returns (random draws of the IF
+simulator's ground; the sweeps ask how accuracy depends on the radar, not on one draw of a
+street), speckle of extended targets (their scatterers add in power, as the expected map has
+them, not coherently with a phase per frame), and the correlation of neighbouring bins that a
+tapered window (``calibrated`` mode) gives the noise. Swerling targets get one power factor per
+target and sweep, as in the IF simulator.
+
+Random draws (chirps): receiver ``r``, frame ``f`` from ``fold_in(fold_in(key, r), f)``; Swerling
+factors from ``fold_in(key, SWERLING_TAG)``: the map does not depend on how frames are batched.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+from jaxtyping import Array, Float
+
+from rotsim import config as cfgmod
+from rotsim import expected, maps
+from rotsim.echoes import Scatterers
+from rotsim.signal import Radar, swerling_factors
+
+__all__ = ["NOISE_MODELS", "simulate_map"]
+
+NOISE_MODELS = ("chirps", "gaussian")
+SWERLING_TAG = 0x5E12  # keeps the Swerling draw apart from the receivers' keys 0, 1, ...
+FRAME_BATCH = 32  # frames drawn at once: bounds the (frames, chirps, bins) noise block
+
+
+def simulate_map(
+    radar: Radar,
+    targets: expected.MapTargets | Scatterers,
+    key: jax.Array,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    noise: str = "chirps",
+) -> xr.Dataset:
+    """A map of ``targets`` drawn in the map domain (see the module docstring).
+
+    Parameters
+    ----------
+    radar : Radar
+        Configuration, beam, leakage and noise floor (its clutter is not drawn).
+    targets : MapTargets or Scatterers
+        Targets as the map sees them (slant range, azimuth, RCS, extents), or any scatterers,
+        e.g. ``rotsim.targets.scene_scatterers(list(scene.targets))`` for a Table 2 scene.
+    key : jax.Array
+        The map's random key.
+    mode : {'reference', 'magnitude', 'calibrated'}
+        As :func:`rotsim.maps.range_angle_map`.
+    window_name : str
+        Window of ``calibrated`` maps.
+    noise : {'chirps', 'gaussian'}
+        The chirps' exact statistics or the Gaussian approximation.
+
+    Returns
+    -------
+    xarray.Dataset
+        A map with every receiver, the mode's axes and the radar's configuration, as the IF
+        simulator's maps.
+
+    Examples
+    --------
+    >>> import jax
+    >>> from rotsim.config import RadarConfig
+    >>> radar = Radar(config=RadarConfig(frames=40, fov_deg=20.0, chirps=8))
+    >>> t = expected.MapTargets(range_m=10.0, angle_deg=10.0, rcs_dbsm=0.0)
+    >>> ds = simulate_map(radar, t, jax.random.key(0))
+    >>> ds.intensity.shape
+    (4, 40, 138)
+    """
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    if noise not in NOISE_MODELS:
+        raise ValueError(f"noise is {noise!r}, expected one of {NOISE_MODELS}")
+    cfg = radar.config
+    if isinstance(targets, expected.MapTargets):
+        scat = expected.scatterers(cfg, targets)
+        factor = None
+    elif isinstance(targets, Scatterers):
+        scat = targets
+        per_target = swerling_factors(jax.random.fold_in(key, SWERLING_TAG), scat.swerling)
+        factor = per_target[scat.target]
+    else:
+        raise TypeError(
+            f"targets is a {type(targets).__name__}, expected rotsim.expected.MapTargets or "
+            "rotsim.echoes.Scatterers"
+        )
+    values = _draw(radar, scat, factor, key, mode, window_name, noise)
+    return _as_map(cfg, np.asarray(values, dtype=float), mode, window_name)
+
+
+@functools.partial(jax.jit, static_argnames=("mode", "window_name", "noise"))
+def _draw(radar, scat, factor, key, mode, window_name, noise) -> Float[Array, "rx frames bins"]:
+    cfg = radar.config
+    power = expected.scatterer_power(
+        radar, scat, mode=mode, window_name=window_name, power_factor=factor
+    )
+    if noise == "gaussian":
+        m = expected.map_from_power(radar, power, mode=mode, window_name=window_name)
+        sd = jnp.sqrt(m.variance)
+        z = jax.vmap(lambda r: jax.random.normal(jax.random.fold_in(key, r), m.mean.shape))(
+            jnp.arange(cfg.rx)
+        )
+        return jnp.where(sd > 0, m.mean + sd * z, 0.0)
+    amp = jnp.sqrt(power)  # (frames, bins)
+    half = jnp.sqrt(0.5 * expected.noise_power_per_bin(radar, mode=mode, window_name=window_name))
+    chirps = cfg.chirps
+
+    def frame(args):
+        k, a = args
+        z = jax.random.normal(k, (2, chirps, a.shape[0]))
+        re, im = a + half * z[0], half * z[1]
+        p = re * re + im * im
+        return jnp.mean(p if mode == "calibrated" else jnp.sqrt(p), axis=0)
+
+    def receiver(r):
+        kr = jax.random.fold_in(key, r)
+        keys = jax.vmap(lambda f: jax.random.fold_in(kr, f))(jnp.arange(cfg.frames))
+        return jax.lax.map(frame, (keys, amp), batch_size=FRAME_BATCH)
+
+    values = jax.lax.map(receiver, jnp.arange(cfg.rx))
+    index = jnp.arange(values.shape[-1])
+    if mode == "calibrated":
+        win = maps.window(window_name, cfg.samples)
+        return values / float(np.sum(win)) ** 2
+    if mode == "reference":
+        values = values / expected.leakage_peak(radar)
+    return jnp.where(index < maps.REFERENCE_ZERO, 0.0, values)
+
+
+def _as_map(cfg, values: np.ndarray, mode: str, window_name: str) -> xr.Dataset:
+    from rotsim.dataset import make_map
+
+    rng, ang = expected.axes(cfg, mode)
+    quantity = {"reference": "normalised magnitude", "magnitude": "magnitude"}.get(mode, "power")
+    return make_map(
+        values,
+        ang,
+        rng,
+        mode=mode,
+        quantity=quantity,
+        db=False,
+        config={
+            "radar": cfgmod.to_dict(cfg),
+            "window": window_name if mode == "calibrated" else None,
+            "simulator": "map-domain",
+        },
+    )

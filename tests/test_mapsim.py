@@ -1,0 +1,131 @@
+"""The map-domain simulator against the full IF simulator: seeded statistical tests on the same
+scene (no clutter, which the map domain does not draw), and its key and input contracts."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from scipy import stats
+
+from rotsim import expected, maps, mapsim, signal
+from rotsim.config import RadarConfig
+from rotsim.targets import PointTarget, scene_scatterers
+
+# 4 chirps: the chirp mean of |s + n| is then far from Gaussian (a Rayleigh mean of 4 has
+# skewness 0.32), so the distribution test can tell the exact draw from the approximation
+CFG = RadarConfig(frames=40, fov_deg=20.0, chirps=4)
+SEEDS = 6
+
+
+def _if_maps(mode: str) -> np.ndarray:
+    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    # at antenna height: the map's slant range is then ground range minus the arm
+    truth = PointTarget(10.05 + float(CFG.arm_m), 10.0, height_m=float(CFG.height_m), rcs_dbsm=0)
+    scat = scene_scatterers([truth])
+    out = []
+    for seed in range(SEEDS):
+        stream = signal.simulate(radar, scat, jax.random.key(seed), chunk=20, adc=False)
+        out.append(maps.range_angle_map(stream, CFG, mode=mode).intensity.values)
+    return np.stack(out)  # (seeds, rx, frames, bins)
+
+
+def _domain_maps(mode: str, noise: str) -> np.ndarray:
+    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    t = expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0)
+    return np.stack(
+        [
+            mapsim.simulate_map(
+                radar, t, jax.random.key(100 + s), mode=mode, noise=noise
+            ).intensity.values
+            for s in range(SEEDS)
+        ]
+    )
+
+
+@pytest.fixture(scope="module")
+def magnitude_maps():
+    return _if_maps("magnitude"), _domain_maps("magnitude", "chirps")
+
+
+def _model(mode: str):
+    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    m = expected.expected_map(
+        radar, expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0), mode=mode
+    )
+    return np.asarray(m.mean, float), np.asarray(m.variance, float)
+
+
+def test_means_and_variances_agree_with_the_if_simulator(magnitude_maps):
+    """Per pixel, the two simulators' means over 6 seeds x 4 receivers differ by no more than
+    their noise (chi-square over every live pixel), and their variances match the model's."""
+    if_maps, md_maps = magnitude_maps
+    mean, var = _model("magnitude")
+    live = var > 0
+    n = SEEDS * CFG.rx
+    a = if_maps.reshape(n, *mean.shape)
+    b = md_maps.reshape(n, *mean.shape)
+    diff = a.mean(0) - b.mean(0)
+    chi2 = np.sum(diff[live] ** 2 / (2 * var[live] / n))
+    p = int(live.sum())
+    assert abs(chi2 / p - 1.0) < 5 * np.sqrt(2.0 / p), chi2 / p
+    for name, x in (("if", a), ("map", b)):
+        ratio = np.mean(x.var(0, ddof=1)[live] / var[live])
+        # the mean of p sample variances of n - 1 dof: SD sqrt(2 / (n - 1) / p)
+        assert abs(ratio - 1.0) < 5 * np.sqrt(2.0 / (n - 1) / p), (name, ratio)
+
+
+def test_the_chirp_draw_has_the_if_maps_distribution_and_the_gaussian_does_not(magnitude_maps):
+    """Two-sample Kolmogorov-Smirnov test of the standardised pixels (noise-only bins 30-40 and
+    the target's bins 46-57): the exact draw passes, the Gaussian approximation fails."""
+    if_maps, md_maps = magnitude_maps
+    gauss = _domain_maps("magnitude", "gaussian")
+    mean, var = _model("magnitude")
+    cols = np.r_[30:40, 46:58]
+
+    def z(x):
+        return ((x[..., cols] - mean[:, cols]) / np.sqrt(var[:, cols])).ravel()
+
+    assert stats.ks_2samp(z(if_maps), z(md_maps)).pvalue > 1e-3
+    assert stats.ks_2samp(z(if_maps), z(gauss)).pvalue < 1e-6
+
+
+def test_reference_mode_mean_agrees_with_the_if_simulator():
+    """Reference maps (divided by the leakage peak): the two simulators' means agree."""
+    a = _if_maps("reference").reshape(SEEDS * CFG.rx, CFG.frames, -1)
+    b = _domain_maps("reference", "chirps").reshape(SEEDS * CFG.rx, CFG.frames, -1)
+    mean, var = _model("reference")
+    live = var > 0
+    n = a.shape[0]
+    chi2 = np.sum((a.mean(0) - b.mean(0))[live] ** 2 / (2 * var[live] / n))
+    p = int(live.sum())
+    assert abs(chi2 / p - 1.0) < 5 * np.sqrt(2.0 / p), chi2 / p
+    assert np.all(b[:, :, ~live.any(0)] == 0.0)  # the zeroed near bins
+
+
+def test_frames_and_receivers_have_their_own_keys_and_scatterers_draw_swerling():
+    radar = signal.Radar(config=CFG)
+    t = expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0)
+    a = mapsim.simulate_map(radar, t, jax.random.key(1)).intensity.values
+    b = mapsim.simulate_map(radar, t, jax.random.key(1)).intensity.values
+    c = mapsim.simulate_map(radar, t, jax.random.key(2)).intensity.values
+    np.testing.assert_array_equal(a, b)  # same key, same bits
+    assert not np.allclose(a, c)
+    assert not np.allclose(a[0], a[1])  # receivers independent
+    # a Swerling I target's power changes from key to key (one factor per sweep)
+    sw = scene_scatterers([PointTarget(12.0, 10.0, rcs_dbsm=10.0, swerling=1)])
+    peaks = [
+        mapsim.simulate_map(radar, sw, jax.random.key(k)).intensity.values.max() for k in range(3)
+    ]
+    assert np.ptp(peaks) > 0.1 * np.mean(peaks)
+
+
+def test_bad_input_names_itself():
+    radar = signal.Radar(config=CFG)
+    t = expected.MapTargets(range_m=10.0, angle_deg=10.0, rcs_dbsm=0.0)
+    with pytest.raises(ValueError, match="noise is 'poisson'"):
+        mapsim.simulate_map(radar, t, jax.random.key(0), noise="poisson")
+    with pytest.raises(ValueError, match="mode is 'db'"):
+        mapsim.simulate_map(radar, t, jax.random.key(0), mode="db")
+    with pytest.raises(TypeError, match="targets is a list"):
+        mapsim.simulate_map(radar, [1, 2], jax.random.key(0))  # type: ignore[arg-type]

@@ -28,7 +28,6 @@ from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
 from estimators.refine import detect_refined
 from experiments import metrics
-from rotsim import config as cfgmod
 from rotsim import expected
 from rotsim.atomic import atomic_path
 from rotsim.signal import Radar
@@ -65,7 +64,7 @@ def run(seeds: int, out: Path, range_m: float, rcs_dbsm: float, posterior: bool 
                 est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
                 if name == "morph":
                     # morph reads the authors' axes: back to physical range and angle
-                    est = _labels_to_physical(ds, est)
+                    est = expected.labels_to_physical(ds, est)
                 pairs, _, _ = metrics.match(truth[:, :2], est, gate_m=3.0, gate_deg=20.0)
                 got = dict(pairs)
                 for i, a in enumerate(pair):
@@ -120,16 +119,6 @@ def run(seeds: int, out: Path, range_m: float, rcs_dbsm: float, posterior: bool 
         s.to_csv(tmp, index=False, float_format="%.4f")
     print(s.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return s
-
-
-def _labels_to_physical(ds, est: np.ndarray) -> np.ndarray:
-    cfg = cfgmod.from_dict(__import__("json").loads(ds.attrs["config"])["radar"])
-    pr, pa = expected.physical_axes(cfg, ds.attrs["mode"])
-    b = np.interp(est[:, 0], ds["range_m"].values, np.arange(pr.size))
-    f = np.interp(est[:, 1], ds["angle_deg"].values, np.arange(pa.size))
-    return np.stack(
-        [np.interp(b, np.arange(pr.size), pr), np.interp(f, np.arange(pa.size), pa)], axis=1
-    )
 
 
 def main() -> None:

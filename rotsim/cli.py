@@ -4,6 +4,7 @@
                     [--no-bin]
     rotsim process CAPTURE.bin [CAPTURE_1.bin ...] --out map.nc [--frames N] [--mode ...]
                     [--layout 4lane|2lane] [--config FILE.toml] [--db]
+    rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
 
 Errors in the input are reported in one line naming the problem (exit status 2), never as a
 traceback. JAX's persistent compilation cache (``$ROTSIM_JAX_CACHE``, default
@@ -158,6 +159,27 @@ def _parser() -> argparse.ArgumentParser:
         "the table does not depend on it)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    w = sub.add_parser(
+        "sweep",
+        help="a parameter sweep from a TOML grid (resumable; local or on Dask)",
+        description="Simulate, estimate and score every point of a grid; a rerun computes only "
+        "what is missing. See experiments/sweep.py for the grid format.",
+    )
+    w.add_argument("--grid", required=True, type=Path, help="the grid (TOML)")
+    w.add_argument("--out", required=True, type=Path, help="output folder (resumed if present)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        help="N > 1: a Dask LocalCluster of N worker processes (default: this process)",
+    )
+    where.add_argument("--scheduler", help="address of a running Dask scheduler")
+    w.add_argument(
+        "--exact", action="store_true", help="the full IF simulator instead of the map domain"
+    )
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -207,6 +229,25 @@ def _table3(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         workers=args.workers,
     )
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from experiments import sweep
+
+    try:
+        info = sweep.run(
+            args.grid,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            exact=args.exact,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt as exc:
+        print(f"rotsim sweep: {exc or 'interrupted'}", file=sys.stderr)
+        return 130
+    print(sweep.format_info(info))
     return 0
 
 
@@ -325,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
             "process": _process,
             "estimate": _estimate,
             "table3": _table3,
+            "sweep": _sweep,
         }
         return commands[args.command](args)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:

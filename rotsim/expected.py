@@ -395,6 +395,22 @@ def physical_axes(cfg: RadarConfig, mode: str) -> tuple[np.ndarray, np.ndarray]:
     return (np.arange(keep) + 1) * dr, ang
 
 
+def labels_to_physical(ds, est: np.ndarray) -> np.ndarray:
+    """Points ``(range_m, angle_deg)`` read off a map's own axis labels (what the morphological
+    and CFAR detectors report) as the physical slant range and azimuth of
+    :func:`physical_axes`, interpolated between pixels."""
+    import json
+
+    est = np.asarray(est, dtype=float).reshape(-1, 2)
+    cfg = cfgmod.from_dict(json.loads(ds.attrs["config"])["radar"])
+    pr, pa = physical_axes(cfg, ds.attrs["mode"])
+    b = np.interp(est[:, 0], ds["range_m"].values, np.arange(pr.size))
+    f = np.interp(est[:, 1], ds["angle_deg"].values, np.arange(pa.size))
+    return np.stack(
+        [np.interp(b, np.arange(pr.size), pr), np.interp(f, np.arange(pa.size), pa)], axis=1
+    )
+
+
 def sample_map(radar: Radar, targets: MapTargets, key: jax.Array, *, mode: str = "reference"):
     """A map drawn from the model: every receiver's expected map plus Gaussian noise of the
     model's variance (receiver r from ``fold_in(key, r)``), as a map Dataset with the mode's

@@ -1,0 +1,793 @@
+"""Parameter sweeps: how range and angle accuracy depend on the chirp, the FoV, the rotor, the
+beam and the SNR, run on a laptop or, unchanged, on a Dask cluster.
+
+    rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
+
+The grid (TOML; every value a number, a list, or a range ``{start, stop, num}`` / ``{start,
+stop, step}``, both ends included; lists and ranges are the grid's axes)::
+
+    [sweep]
+    seeds = 8                       # seeds 0..7, or a list of seeds
+    estimators = ["morph", "fit"]   # of morph, cfar, fit, posterior
+    mode = "reference"              # the map's mode
+
+    [config]                        # RadarConfig fields, and rotor_deg_per_s (sets the frame
+    frames = [200, 400, 800]        #   period from the FoV and the frames)
+    fov_deg = [90.0, 180.0]
+
+    [radar]
+    hpbw_az_deg = [8.0, 16.0]       # a Gaussian beam's HPBW (default: the fitted beam)
+    clutter = false                 # the IF simulator's ground clutter (--exact only)
+
+    [[targets]]                     # point (or extended) targets: slant range, azimuth, RCS
+    range_m = 9.1
+    angle_deg = 30.0
+    rcs_dbsm = {start = -20.0, stop = 10.0, step = 5.0}
+
+    # or, instead of [[targets]], scenes: Table 2 cases or scene TOML files
+    # [scene]
+    # scenes = ["table2:a", "street.toml"]
+
+Each *point* (one combination of the axes and one seed) simulates a map, by default in the map
+domain (:func:`rotsim.mapsim.simulate_map`, the chirps' exact statistics), with ``--exact`` by
+the IF simulator; runs every estimator; matches its detections to the truth (the targets'
+slant range and azimuth as the map measures them) and writes one Parquet file,
+``DIR/points/<key>.parquet``, with a row per estimator and target. When every point is done (or
+the run is interrupted) the points are gathered into ``DIR/results.parquet`` (and
+``results.csv``) and summarised over seeds and targets in ``DIR/summary.parquet`` (and
+``summary.csv``): detection rate, false alarms, bias, SD, RMSE and Bland-Altman ratio (eq. 23)
+of range and angle, the share of good fits and their result codes, the Cramer-Rao bound and
+the SNR.
+
+Keys: a point's key is a hash of everything that defines it (the grid's resolved values, the
+mode, the simulator, the estimators and the seed); its random key is ``fold_in(fold_in(key(0),
+crc32(its parameters)), seed)``. A point therefore gives the same rows wherever and whenever it
+runs: a local run, a 2-worker cluster and a resumed run make the same table.
+
+Resuming: a rerun with the same grid and folder computes only the points without a file; an
+interrupted run (Ctrl-C, a killed worker or machine) loses at most the points in flight. A
+point whose simulation or estimation raises is recorded with its error (``status`` 'error')
+and the sweep goes on; delete its file to retry it.
+
+Batching: the points of one configuration and scene run as a batch in one task (the radar, the
+truth and the Cramer-Rao bound computed once). Vectorising the map draws of a batch's seeds
+with ``jax.vmap`` was measured no faster on the CPU (the draw is bound by the random-number
+generation, not by dispatch; see ``benchmarks/bench_sweep.py``), so the seeds run in turn.
+Distributed runs send batches to Dask workers; each worker process keeps its compiled
+functions from batch to batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import shutil
+import tomllib
+import warnings
+import zlib
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import pandas as pd
+
+from rotsim import config as cfgmod
+from rotsim.atomic import atomic_path
+
+__all__ = [
+    "ESTIMATORS",
+    "Grid",
+    "GridError",
+    "Point",
+    "load_grid",
+    "parse_grid",
+    "run",
+    "run_batch",
+    "summarise",
+]
+
+ESTIMATORS = ("morph", "cfar", "fit", "posterior")
+MODES = ("reference", "magnitude", "calibrated")
+SWEEP_KEYS = ("seeds", "estimators", "mode", "batch")
+RADAR_KEYS = ("hpbw_az_deg", "hpbw_el_deg", "clutter")
+TARGET_KEYS = ("range_m", "angle_deg", "rcs_dbsm", "range_extent_m", "angle_extent_deg")
+TABLES = ("sweep", "config", "radar", "targets", "scene")
+DERIVED_CONFIG = ("rotor_deg_per_s",)
+GATE_M, GATE_DEG = 3.0, 20.0  # matching gate, as table3's
+DEFAULT_BATCH = 4
+
+
+class GridError(ValueError):
+    """A bad sweep grid: the message names the key, the value and what was expected."""
+
+
+# ---------------------------------------------------------------------------------------------
+# the grid
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point: its parameters (every resolved value, axes and fixed ones), its seed,
+    the estimators to run, and its key."""
+
+    params: dict[str, Any]  # dotted names: config.frames, targets.0.rcs_dbsm, scene, ...
+    seed: int
+    estimators: tuple[str, ...]
+    mode: str
+    simulator: str  # 'map' or 'if'
+    base: str  # the folder scene paths are relative to
+
+    @property
+    def sim_id(self) -> str:
+        """Everything that fixes the simulated map except the seed (canonical JSON)."""
+        return json.dumps(
+            {"params": self.params, "mode": self.mode, "simulator": self.simulator},
+            sort_keys=True,
+        )
+
+    @property
+    def key(self) -> str:
+        text = json.dumps(
+            {"sim": self.sim_id, "seed": self.seed, "estimators": list(self.estimators)},
+            sort_keys=True,
+        )
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+    def random_key(self) -> jax.Array:
+        salt = zlib.crc32(self.sim_id.encode()) & 0x7FFFFFFF
+        return jax.random.fold_in(jax.random.fold_in(jax.random.key(0), salt), self.seed)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A parsed grid: its axes (dotted name -> values), fixed values, seeds and estimators."""
+
+    axes: dict[str, list[Any]]
+    fixed: dict[str, Any]
+    seeds: list[int]
+    estimators: tuple[str, ...]
+    mode: str
+    batch: int
+    base: str = "."
+
+    @property
+    def axis_names(self) -> list[str]:
+        return list(self.axes)
+
+    def points(self, *, exact: bool = False) -> list[Point]:
+        """Every point in grid order: axes varying slowest first, seeds fastest."""
+        names = list(self.axes)
+        out = []
+        for combo in itertools.product(*(self.axes[n] for n in names)):
+            params = {**self.fixed, **dict(zip(names, combo, strict=True))}
+            params = dict(sorted(params.items()))
+            for seed in self.seeds:
+                out.append(
+                    Point(
+                        params=params,
+                        seed=seed,
+                        estimators=self.estimators,
+                        mode=self.mode,
+                        simulator="if" if exact else "map",
+                        base=self.base,
+                    )
+                )
+        return out
+
+
+def load_grid(path: str | Path) -> Grid:
+    """Read and check a grid TOML file (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise GridError(f"grid file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise GridError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_grid(data, base=path.parent, source=str(path))
+
+
+def _values(name: str, v: Any, *, kind: type | tuple[type, ...] = (int, float)) -> list[Any]:
+    """A grid value as its list of values (one for a fixed value)."""
+    if isinstance(v, dict):
+        extra = set(v) - {"start", "stop", "num", "step"}
+        if extra or not {"start", "stop"} <= set(v) or ("num" in v) == ("step" in v):
+            raise GridError(
+                f"{name} = {v!r}: a range is {{start, stop, num}} or {{start, stop, step}}"
+            )
+        start, stop = _number(f"{name}.start", v["start"]), _number(f"{name}.stop", v["stop"])
+        if "num" in v:
+            num = v["num"]
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                raise GridError(f"{name}.num is {num!r}, expected an integer >= 1")
+            vals = np.linspace(start, stop, num)
+        else:
+            step = _number(f"{name}.step", v["step"])
+            if step == 0 or (stop - start) / step < 0:
+                raise GridError(f"{name}.step is {step!r}: it must go from start towards stop")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            vals = start + step * np.arange(n)
+        ints = all(isinstance(v[k], int) for k in ("start", "stop", "step") if k in v)
+        if ints and "num" not in v:
+            return [int(round(x)) for x in vals]
+        return [float(x) for x in vals]
+    items = v if isinstance(v, list) else [v]
+    if not items:
+        raise GridError(f"{name} is an empty list: give at least one value")
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    for x in items:
+        # TOML booleans are ints to Python: a number field must not take true/false
+        wrong = isinstance(x, bool) != (bool in kinds) or not isinstance(x, kinds)
+        if wrong:
+            expected = {bool: "true or false", str: "a string", int: "an integer"}.get(
+                kinds[0] if len(kinds) == 1 else float, "a number"
+            )
+            raise GridError(f"{name} has {x!r}, expected {expected}")
+    return list(items)
+
+
+def _number(name: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise GridError(f"{name} is {v!r}, expected a number")
+    return float(v)
+
+
+def _unknown(where: str, got: Iterable[str], allowed: Sequence[str]) -> None:
+    for k in got:
+        if k not in allowed:
+            raise GridError(f"unknown key {where + k!r}: expected one of {', '.join(allowed)}")
+
+
+def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "grid") -> Grid:
+    """Check a grid's tables and keys and resolve its values (see the module docstring)."""
+    _unknown("", data, TABLES)
+    sweep = data.get("sweep", {})
+    _unknown("sweep.", sweep, SWEEP_KEYS)
+    seeds_v = sweep.get("seeds", 1)
+    if isinstance(seeds_v, int) and not isinstance(seeds_v, bool):
+        if seeds_v < 1:
+            raise GridError(f"sweep.seeds is {seeds_v}, expected a count >= 1 or a list")
+        seeds = list(range(seeds_v))
+    elif (
+        isinstance(seeds_v, list)
+        and seeds_v
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_v)
+    ):
+        seeds = sorted(set(seeds_v))
+    else:
+        raise GridError(f"sweep.seeds is {seeds_v!r}, expected a count or a list of seeds >= 0")
+    est = sweep.get("estimators", ["fit"])
+    est = [est] if isinstance(est, str) else est
+    if not isinstance(est, list) or not est:
+        raise GridError(f"sweep.estimators is {est!r}, expected a list of {ESTIMATORS}")
+    for e in est:
+        if e not in ESTIMATORS:
+            raise GridError(f"sweep.estimators has {e!r}, expected one of {', '.join(ESTIMATORS)}")
+    mode = sweep.get("mode", "reference")
+    if mode not in MODES:
+        raise GridError(f"sweep.mode is {mode!r}, expected one of {', '.join(MODES)}")
+    batch = sweep.get("batch", DEFAULT_BATCH)
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise GridError(f"sweep.batch is {batch!r}, expected an integer >= 1")
+
+    values: dict[str, list[Any]] = {}
+    config = data.get("config", {})
+    fields = cfgmod.field_names()
+    _unknown("config.", config, (*fields, *DERIVED_CONFIG))
+    for k, v in config.items():
+        kind = int if k in cfgmod.STATIC_FIELDS else (int, float)
+        vals = _values(f"config.{k}", v, kind=kind)
+        values[f"config.{k}"] = [x if k in cfgmod.STATIC_FIELDS else float(x) for x in vals]
+    radar = data.get("radar", {})
+    _unknown("radar.", radar, RADAR_KEYS)
+    for k, v in radar.items():
+        kind = bool if k == "clutter" else (int, float)
+        vals = _values(f"radar.{k}", v, kind=kind)
+        values[f"radar.{k}"] = vals if k == "clutter" else [float(x) for x in vals]
+    if "targets" in data and "scene" in data:
+        raise GridError("the grid has both [[targets]] and [scene]: give one of them")
+    if "targets" in data:
+        targets = data["targets"]
+        if not isinstance(targets, list) or not targets:
+            raise GridError("targets must be an array of tables: [[targets]] range_m = ...")
+        for i, t in enumerate(targets):
+            if not isinstance(t, dict):
+                raise GridError(f"targets[{i}] is {t!r}, expected a table")
+            _unknown(f"targets[{i}].", t, TARGET_KEYS)
+            for need in ("range_m", "angle_deg"):
+                if need not in t:
+                    raise GridError(f"targets[{i}] has no {need}: each target needs one")
+            for k, v in t.items():
+                values[f"targets.{i}.{k}"] = [float(x) for x in _values(f"targets[{i}].{k}", v)]
+    elif "scene" in data:
+        scene = data["scene"]
+        _unknown("scene.", scene, ("scenes",))
+        if "scenes" not in scene:
+            raise GridError("[scene] has no scenes: give scenes = ['table2:a', 'file.toml']")
+        values["scene"] = _values("scene.scenes", scene["scenes"], kind=str)
+    else:
+        raise GridError(f"{source}: no targets: give [[targets]] or [scene] scenes = [...]")
+    axes = {k: v for k, v in values.items() if len(v) > 1}
+    fixed = {k: v[0] for k, v in values.items() if len(v) == 1}
+    return Grid(
+        axes=axes,
+        fixed=fixed,
+        seeds=seeds,
+        estimators=tuple(est),
+        mode=mode,
+        batch=batch,
+        base=str(Path(base).resolve()),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# one point
+# ---------------------------------------------------------------------------------------------
+
+
+def _radar(params: dict[str, Any]):
+    """The point's radar: the configuration overrides, the beam and the clutter."""
+    from rotsim.beam import GaussianBeam, default_beam
+    from rotsim.signal import Radar, no_clutter
+
+    over = {k.split(".", 1)[1]: v for k, v in params.items() if k.startswith("config.")}
+    speed = over.pop("rotor_deg_per_s", None)
+    cfg = cfgmod.from_dict(over)
+    if speed is not None:
+        if not speed > 0:
+            raise GridError(f"config.rotor_deg_per_s is {speed!r}, expected > 0")
+        # the rotor sweeps the FoV in `frames` frame periods
+        cfg = cfgmod.replace(cfg, frame_period_s=float(cfg.fov_deg) / cfg.frames / speed)
+    hp = params.get("radar.hpbw_az_deg")
+    el = params.get("radar.hpbw_el_deg")
+    beam: Any
+    if hp is None and el is None:
+        beam = default_beam()
+    else:
+        d = default_beam()
+        beam = GaussianBeam(
+            hpbw_az_deg=float(d.hpbw_az_deg) if hp is None else hp,
+            hpbw_el_deg=float(d.hpbw_el_deg) if el is None else el,
+        )
+    if bool(params.get("radar.clutter", False)):
+        return Radar(config=cfg, beam=beam)
+    return Radar(config=cfg, beam=beam, clutter=no_clutter())
+
+
+def _targets(params: dict[str, Any]):
+    from rotsim import expected
+
+    idx = sorted({int(k.split(".")[1]) for k in params if k.startswith("targets.")})
+    cols = {k: [] for k in TARGET_KEYS}
+    for i in idx:
+        for k in TARGET_KEYS:
+            default = {"rcs_dbsm": 0.0, "range_extent_m": 0.0, "angle_extent_deg": 0.0}.get(k)
+            cols[k].append(params.get(f"targets.{i}.{k}", default))
+    return expected.MapTargets(**{k: np.asarray(v, dtype=float) for k, v in cols.items()})
+
+
+@dataclass
+class _Setting:
+    """What a batch's points share: radar, truth, the scatterers or targets, the bound."""
+
+    radar: Any
+    source: Any  # MapTargets or Scatterers (map domain)
+    scatterers: Any  # for the IF simulator
+    truth: np.ndarray  # (targets, 2): slant range (m), azimuth (deg)
+    names: list[str]
+    crb: np.ndarray  # (targets, 2), NaN where not defined
+    snr_db: np.ndarray  # (targets,)
+
+
+def _setting(p: Point) -> _Setting:
+    from rotsim import expected, pipeline
+    from rotsim import scene as scenemod
+    from rotsim.targets import scene_scatterers
+
+    radar = _radar(p.params)
+    if p.params.get("radar.clutter", False) and p.simulator == "map":
+        raise GridError(
+            "radar.clutter = true needs the IF simulator: the map domain draws no clutter "
+            "(run with --exact)"
+        )
+    if "scene" in p.params:
+        spec = str(p.params["scene"])
+        if not spec.startswith("table2:") and not Path(spec).is_absolute():
+            spec = str(Path(p.base) / spec)
+        sc = scenemod.load_scene(spec, radar=radar)
+        scat = scene_scatterers(list(sc.targets))
+        t = pipeline.truth(sc)
+        truth = np.stack([t.measurable_range_m, t.measurable_angle_deg], axis=1)
+        names = list(t.names)
+        crb = np.full((len(names), 2), np.nan)  # bodies: no point-target bound
+        source = scat
+    else:
+        mt = _targets(p.params)
+        scat = expected.scatterers(radar.config, mt, quad=_quad(mt))
+        truth = np.stack([np.asarray(mt.range_m), np.asarray(mt.angle_deg)], axis=1)
+        names = [f"target-{i}" for i in range(mt.count)]
+        if np.any(np.asarray(mt.range_extent_m) > 0) or np.any(np.asarray(mt.angle_extent_deg) > 0):
+            crb = np.full((mt.count, 2), np.nan)
+            source = scat
+        else:
+            from estimators.crb import cramer_rao
+
+            b = cramer_rao(radar, mt, mode=p.mode)
+            crb = np.stack([b["range_m"], b["angle_deg"]], axis=1)
+            source = mt
+    snr = _snr_db(radar, scat, p.mode)
+    return _Setting(radar, source, scat, truth, names, crb, snr)
+
+
+def _quad(mt) -> int:
+    ext = np.any(np.asarray(mt.range_extent_m) > 0) or np.any(np.asarray(mt.angle_extent_deg) > 0)
+    return 5 if ext else 1
+
+
+def _snr_db(radar, scat, mode: str) -> np.ndarray:
+    """Each target's peak SNR: its largest pixel power over the bin's noise power, dB."""
+    from rotsim import expected
+
+    noise = np.asarray(expected.noise_power_per_bin(radar, mode=mode), dtype=float)
+    out = []
+    for t in range(int(scat.targets)):
+        keep = np.asarray(scat.target) == t
+        part = type(scat)(
+            pos=scat.pos[keep],
+            vel=scat.vel[keep],
+            rcs_m2=scat.rcs_m2[keep],
+            spec_m2=scat.spec_m2[keep],
+            normal_rad=scat.normal_rad[keep],
+            lobe=scat.lobe[keep],
+            target=scat.target[keep] * 0,
+            swerling=scat.swerling[t : t + 1],
+        )
+        power = np.asarray(expected.scatterer_power(radar, part, mode=mode, leakage=False))
+        out.append(10 * np.log10(np.max(power / noise[None, :])))
+    return np.asarray(out)
+
+
+def _simulate(p: Point, s: _Setting):
+    from rotsim import maps, mapsim, signal
+
+    key = p.random_key()
+    if p.simulator == "map":
+        return mapsim.simulate_map(s.radar, s.source, key, mode=p.mode)
+    stream = signal.simulate(s.radar, s.scatterers, key, adc=False)
+    return maps.range_angle_map(stream, s.radar.config, mode=p.mode)
+
+
+def _estimate(name: str, ds, radar, key) -> tuple[np.ndarray, Any]:
+    """Detections of ``name`` on ``ds`` as physical (slant range, azimuth), and the table."""
+    from rotsim.expected import labels_to_physical
+
+    if name == "morph":
+        from estimators.morph import detect_map
+
+        det = detect_map(ds)
+        est = labels_to_physical(ds, det[["range_m", "angle_deg"]].to_numpy(float))
+    elif name == "cfar":
+        from estimators.cfar import detect_cfar
+
+        det = detect_cfar(ds)
+        est = labels_to_physical(ds, det[["range_m", "angle_deg"]].to_numpy(float))
+    else:
+        from estimators.posterior import ChainTooShortWarning
+        from estimators.refine import detect_refined
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ChainTooShortWarning)
+            det = detect_refined(ds, method=name, radar=radar, key=key)
+        est = det[["range_m", "angle_deg"]].to_numpy(float)
+    return est.reshape(-1, 2), det
+
+
+def _score(p: Point, s: _Setting, name: str, est: np.ndarray, det) -> list[dict]:
+    from experiments import metrics
+
+    pairs, _, false = metrics.match(s.truth, est, gate_m=GATE_M, gate_deg=GATE_DEG)
+    got = dict(pairs)
+    rows = []
+    for i, tname in enumerate(s.names):
+        j = got.get(i)
+        row: dict[str, Any] = {
+            "estimator": name,
+            "target": tname,
+            "true_range_m": float(s.truth[i, 0]),
+            "true_angle_deg": float(s.truth[i, 1]),
+            "snr_db": float(s.snr_db[i]),
+            "crb_range_m": float(s.crb[i, 0]),
+            "crb_angle_deg": float(s.crb[i, 1]),
+            "matched": j is not None,
+            "est_range_m": np.nan,
+            "est_angle_deg": np.nan,
+            "range_err_m": np.nan,
+            "angle_err_deg": np.nan,
+            "range_lo": np.nan,
+            "range_hi": np.nan,
+            "angle_lo": np.nan,
+            "angle_hi": np.nan,
+            "fit_ok": None,
+            "result": None,
+            "detections": len(est),
+            "false_alarms": len(false),
+        }
+        if j is not None:
+            row["est_range_m"], row["est_angle_deg"] = float(est[j, 0]), float(est[j, 1])
+            row["range_err_m"] = row["est_range_m"] - row["true_range_m"]
+            row["angle_err_deg"] = row["est_angle_deg"] - row["true_angle_deg"]
+            for col in ("range_lo", "range_hi", "angle_lo", "angle_hi"):
+                if col in det.columns:
+                    row[col] = float(det[col].iloc[j])
+            if "fit_ok" in det.columns:
+                row["fit_ok"] = bool(det["fit_ok"].iloc[j])
+                row["result"] = str(det["result_name"].iloc[j])
+        rows.append(row)
+    return rows
+
+
+def run_point(p: Point, setting: _Setting | None = None) -> pd.DataFrame:
+    """Simulate, estimate and score one point: a row per estimator and target (or one row
+    with ``status`` 'error' and the error)."""
+    base = {"key": p.key, **p.params, "seed": p.seed}
+    try:
+        s = _setting(p) if setting is None else setting
+        ds = _simulate(p, s)
+        rows = []
+        for e, name in enumerate(p.estimators):
+            est, det = _estimate(name, ds, s.radar, jax.random.fold_in(p.random_key(), 1000 + e))
+            rows.extend(_score(p, s, name, est, det))
+        df = pd.DataFrame([{**base, **r, "status": "ok", "error": ""} for r in rows])
+    except Exception as exc:  # recorded with the point; the sweep goes on
+        msg = f"{type(exc).__name__}: {exc}"
+        df = pd.DataFrame([{**base, "status": "error", "error": msg}])
+    return df
+
+
+def run_batch(points: list[Point]) -> list[tuple[str, pd.DataFrame]]:
+    """Run points that share a configuration and scene (a Dask task): the setting once,
+    then every seed."""
+    try:
+        s = _setting(points[0])
+    except Exception:
+        s = None  # each point reports the error itself
+    out = []
+    for p in points:
+        out.append((p.key, run_point(p, s) if s is not None else run_point(p)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------------------------
+
+
+def _batches(points: list[Point], size: int) -> list[list[Point]]:
+    groups: dict[str, list[Point]] = {}
+    for p in points:
+        groups.setdefault(p.sim_id, []).append(p)
+    out = []
+    for g in groups.values():
+        out.extend(g[i : i + size] for i in range(0, len(g), size))
+    return out
+
+
+def _write_point(folder: Path, key: str, df: pd.DataFrame) -> None:
+    with atomic_path(folder / f"{key}.parquet") as tmp:
+        df.to_parquet(tmp, index=False)
+
+
+def _done(folder: Path) -> set[str]:
+    return {f.stem for f in folder.glob("*.parquet")}
+
+
+def run(
+    grid: Grid | str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    exact: bool = False,
+    progress: bool = True,
+    on_result: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) a sweep into folder ``out``; returns counts and the output paths.
+
+    ``workers`` None or 1: in this process; ``workers`` N > 1: a Dask ``LocalCluster`` of N
+    single-threaded worker processes; ``scheduler``: an existing Dask scheduler's address.
+    ``on_result(key)`` is called after each point's file is written (tests use it).
+    """
+    grid_path = None
+    if not isinstance(grid, Grid):
+        grid_path = Path(grid)
+        grid = load_grid(grid_path)
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"workers is {workers!r}, expected an integer >= 1")
+    if workers is not None and workers > 1 and scheduler is not None:
+        raise ValueError("give --workers or --scheduler, not both")
+    out = Path(out)
+    folder = out / "points"
+    folder.mkdir(parents=True, exist_ok=True)
+    if grid_path is not None:
+        with atomic_path(out / "grid.toml") as tmp:
+            shutil.copyfile(grid_path, tmp)
+    points = grid.points(exact=exact)
+    done = _done(folder)
+    todo = [p for p in points if p.key not in done]
+    batches = _batches(todo, grid.batch)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), desc="sweep", unit="point", disable=not progress)
+    computed = 0
+    interrupted = False
+
+    def record(results):
+        nonlocal computed
+        for key, df in results:
+            _write_point(folder, key, df)
+            computed += 1
+            bar.update()
+            if on_result is not None:
+                on_result(key)
+
+    try:
+        if scheduler is None and (workers is None or workers == 1):
+            for b in batches:
+                record(run_batch(b))
+        else:
+            _run_dask(batches, record, workers=workers, scheduler=scheduler)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    table = gather(out, points)
+    summary = summarise(table, grid.axis_names)
+    for name, df in (("results", table), ("summary", summary)):
+        with atomic_path(out / f"{name}.parquet") as tmp:
+            df.to_parquet(tmp, index=False)
+        with atomic_path(out / f"{name}.csv") as tmp:
+            df.to_csv(tmp, index=False)
+    missing = len(points) - len(_done(folder) & {p.key for p in points})
+    failed = len(set(table["key"][table["status"] == "error"])) if len(table) else 0
+    info = {
+        "points": len(points),
+        "reused": len(points) - len(todo),
+        "computed": computed,
+        "missing": missing,
+        "failed": failed,
+        "interrupted": interrupted,
+        "results": str(out / "results.parquet"),
+        "summary": str(out / "summary.parquet"),
+    }
+    if interrupted:
+        raise KeyboardInterrupt(
+            f"sweep interrupted: {missing} of {len(points)} points missing; rerun to finish"
+        )
+    return info
+
+
+def _run_dask(batches, record, *, workers: int | None, scheduler: str | None) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    if scheduler is not None:
+        client = Client(scheduler)
+        cluster = None
+    else:
+        # one thread per worker process: JAX and numpy run their own threads inside it
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,  # type: ignore[arg-type]
+        )
+        client = Client(cluster)
+    try:
+        cache = jax.config.jax_compilation_cache_dir
+        if cache:  # the workers share this process's persistent compilation cache
+            client.run(_use_cache, cache)
+        futures = [client.submit(run_batch, b, pure=False) for b in batches]
+        for fut in as_completed(futures):
+            try:
+                record(fut.result())
+            except Exception as exc:  # a batch lost with its worker: its points stay missing
+                warnings.warn(
+                    f"a batch of {len(batches[futures.index(fut)])} point(s) was lost "
+                    f"({type(exc).__name__}: {exc}); rerun to compute it",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _use_cache(path: str) -> None:
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def gather(out: str | Path, points: list[Point]) -> pd.DataFrame:
+    """The finished points' rows, in grid order (points without a file are left out)."""
+    folder = Path(out) / "points"
+    frames = []
+    for p in points:
+        f = folder / f"{p.key}.parquet"
+        if f.is_file():
+            frames.append(pd.read_parquet(f))
+    if not frames:
+        return pd.DataFrame({"key": [], "status": []})
+    return pd.concat(frames, ignore_index=True)
+
+
+def summarise(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
+    """Per grid point (axes) and estimator, over seeds and targets: detection rate, false
+    alarms per map, bias / SD / RMSE / BAR of range and angle, good fits, the CRB and SNR."""
+    from experiments import metrics
+
+    ok = table[table["status"] == "ok"] if len(table) else table
+    if not len(ok):
+        return pd.DataFrame()
+    keys = [*axes, "estimator"]
+    rows = []
+    for k, grp in ok.groupby(keys, sort=False, dropna=False):
+        k = k if isinstance(k, tuple) else (k,)
+        g = pd.DataFrame(grp)
+        m = pd.DataFrame(g[g["matched"].astype(bool)])
+        maps_n = g["seed"].nunique()
+        row = dict(zip(keys, k, strict=True))
+        row.update(
+            {
+                "seeds": maps_n,
+                "targets": len(g),
+                "detection_rate": _mean(g["matched"].astype(bool)),
+                "false_alarms_per_map": _mean(g.groupby("seed")["false_alarms"].first()),
+            }
+        )
+        for q, err, tru in (
+            ("range", "range_err_m", "true_range_m"),
+            ("angle", "angle_err_deg", "true_angle_deg"),
+        ):
+            e = m[err].to_numpy(float)
+            row[f"{q}_bias"] = float(np.mean(e)) if e.size else np.nan
+            row[f"{q}_sd"] = float(np.std(e, ddof=1)) if e.size > 1 else np.nan
+            row[f"{q}_rmse"] = float(np.sqrt(np.mean(e * e))) if e.size else np.nan
+            if e.size > 1:
+                t = m[tru].to_numpy(float)
+                row[f"{q}_bar"] = float(metrics.bland_altman(t, t + e)["BAR"])
+            else:
+                row[f"{q}_bar"] = np.nan
+        for q, col in (("range", "true_range_m"), ("angle", "true_angle_deg")):
+            lo, hi = m[f"{q}_lo"].to_numpy(float), m[f"{q}_hi"].to_numpy(float)
+            has = np.isfinite(lo) & np.isfinite(hi)
+            t = m[col].to_numpy(float)
+            row[f"{q}_coverage90"] = (
+                float(np.mean((lo[has] <= t[has]) & (t[has] <= hi[has]))) if has.any() else np.nan
+            )
+        fits = g["fit_ok"].dropna()
+        row["fit_ok_rate"] = _mean(fits.astype(bool)) if len(fits) else np.nan
+        res = g["result"].dropna().value_counts()
+        row["results"] = ";".join(f"{n}:{c}" for n, c in sorted(res.items()))
+        for col in ("crb_range_m", "crb_angle_deg", "snr_db"):
+            row[col] = _mean(g[col])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _mean(x) -> float:
+    return float(np.mean(np.asarray(x, dtype=float)))
+
+
+def format_info(info: dict[str, Any]) -> str:
+    return (
+        f"{info['points']} points: {info['computed']} computed, {info['reused']} reused, "
+        f"{info['missing']} missing, {info['failed']} failed; tables {info['results']} and "
+        f"{info['summary']} (CSV beside them)"
+    )

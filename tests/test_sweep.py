@@ -1,0 +1,281 @@
+"""Sweeps: the grid's checks, keys that make local, distributed and resumed runs give the same
+table, failing points recorded, interrupted and killed-worker runs resumed without recomputing
+finished points."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from experiments import sweep
+
+# a small map (24 bins of angle, 8 chirps) so a point takes well under a second after compiling
+TINY = """
+[sweep]
+seeds = 6
+estimators = ["cfar"]
+
+[config]
+frames = 48
+fov_deg = 30.0
+chirps = 8
+
+[[targets]]
+range_m = 9.1
+angle_deg = 15.0
+rcs_dbsm = [0.0, 10.0]
+"""
+
+
+def _grid(tmp_path: Path, text: str = TINY, name: str = "grid.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def _table(out: Path) -> pd.DataFrame:
+    return pd.read_parquet(out / "results.parquet")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compilation_cache(tmp_path_factory):
+    """A persistent compilation cache for this module: Dask workers and the killed run's
+    subprocess then load what this process compiled instead of compiling it again."""
+    import jax
+
+    path = str(tmp_path_factory.mktemp("jax-cache"))
+    names = (
+        "jax_compilation_cache_dir",
+        "jax_persistent_cache_min_compile_time_secs",
+        "jax_persistent_cache_min_entry_size_bytes",
+    )
+    before = {n: getattr(jax.config, n) for n in names}
+    for n, v in zip(names, (path, 0.0, 0), strict=True):
+        jax.config.update(n, v)
+    yield path
+    for n, v in before.items():
+        jax.config.update(n, v)
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory, compilation_cache):
+    tmp = tmp_path_factory.mktemp("local")
+    grid = _grid(tmp)
+    info = sweep.run(grid, tmp / "out", progress=False)
+    return grid, tmp / "out", info
+
+
+def test_grid_values_ranges_and_axes():
+    g = sweep.parse_grid(
+        {
+            "sweep": {"seeds": [3, 1], "estimators": "fit"},
+            "config": {"frames": {"start": 100, "stop": 400, "step": 100}, "fov_deg": 90},
+            "radar": {"hpbw_az_deg": {"start": 8.0, "stop": 16.0, "num": 3}},
+            "targets": [{"range_m": 9.1, "angle_deg": [10.0, 20.0]}],
+        }
+    )
+    assert g.axes == {
+        "config.frames": [100, 200, 300, 400],
+        "radar.hpbw_az_deg": [8.0, 12.0, 16.0],
+        "targets.0.angle_deg": [10.0, 20.0],
+    }
+    assert g.fixed == {"config.fov_deg": 90.0, "targets.0.range_m": 9.1}
+    assert g.seeds == [1, 3] and g.estimators == ("fit",)
+    points = g.points()
+    assert len(points) == 4 * 3 * 2 * 2
+    assert len({p.key for p in points}) == len(points)
+    # seeds vary fastest; the random key depends on the parameters and the seed only
+    assert points[0].params == points[1].params and points[0].seed == 1
+    again = sweep.parse_grid(
+        {
+            "sweep": {"seeds": [1], "estimators": ["fit"]},
+            "config": {"frames": 100, "fov_deg": 90.0},
+            "radar": {"hpbw_az_deg": 8.0},
+            "targets": [{"range_m": 9.1, "angle_deg": 10.0}],
+        }
+    ).points()[0]
+    assert again.key == points[0].key
+    assert np.array_equal(
+        np.asarray(jax_key_data(again.random_key())),
+        np.asarray(jax_key_data(points[0].random_key())),
+    )
+    assert points[0].key != g.points(exact=True)[0].key  # the simulator is part of the key
+
+
+def jax_key_data(k):
+    import jax
+
+    return jax.random.key_data(k)
+
+
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        ({"sweeps": {}}, "unknown key 'sweeps'"),
+        ({"sweep": {"seed": 2}}, "unknown key 'sweep.seed'"),
+        ({"config": {"frame": 10}, "targets": [{"range_m": 1, "angle_deg": 1}]}, "'config.frame'"),
+        ({"targets": [{"range_m": 9.0, "angle": 1.0}]}, r"'targets\[0\].angle'"),
+        ({"targets": [{"range_m": 9.0}]}, r"targets\[0\] has no angle_deg"),
+        ({"sweep": {"estimators": ["cnn"]}}, "sweep.estimators has 'cnn'"),
+        ({"sweep": {"mode": "db"}}, "sweep.mode is 'db'"),
+        ({"sweep": {"seeds": 0}}, "sweep.seeds is 0"),
+        ({"config": {"frames": 10.5}}, r"config.frames has 10.5, expected an integer"),
+        ({"config": {"fov_deg": True}}, "config.fov_deg has True, expected a number"),
+        ({"config": {"fov_deg": {"start": 1, "stop": 5}}}, "a range is"),
+        ({"config": {"fov_deg": {"start": 5, "stop": 1, "step": 1}}}, "step is 1"),
+        ({"config": {"fov_deg": []}}, "config.fov_deg is an empty list"),
+        ({"targets": [{"range_m": 9, "angle_deg": 1}], "scene": {"scenes": ["a"]}}, "both"),
+        ({"sweep": {}}, "no targets"),
+    ],
+)
+def test_a_bad_grid_key_or_value_is_an_error_naming_it(grid, message):
+    with pytest.raises(sweep.GridError, match=message):
+        sweep.parse_grid(grid)
+
+
+def test_local_run_writes_tidy_tables_and_a_rerun_reuses_every_point(local_run):
+    grid, out, info = local_run
+    assert info["points"] == 12 and info["computed"] == 12 and info["missing"] == 0
+    table = _table(out)
+    assert list(table["status"].unique()) == ["ok"]
+    assert len(table) == 12  # one estimator, one target
+    assert set(table["targets.0.rcs_dbsm"]) == {0.0, 10.0}
+    assert table["matched"].all()
+    # the CSV export holds the same rows; the summary one row per axis value and estimator
+    assert len(pd.read_csv(out / "results.csv")) == 12
+    summary = pd.read_parquet(out / "summary.parquet")
+    assert list(summary["targets.0.rcs_dbsm"]) == [0.0, 10.0]
+    assert set(summary["seeds"]) == {6}
+    # stronger target: higher SNR, smaller bound
+    assert summary["snr_db"].iloc[1] == pytest.approx(summary["snr_db"].iloc[0] + 10.0, abs=1e-3)
+    assert summary["crb_angle_deg"].iloc[1] < summary["crb_angle_deg"].iloc[0]
+    again = sweep.run(grid, out, progress=False)
+    assert again["computed"] == 0 and again["reused"] == 12
+    pd.testing.assert_frame_equal(_table(out), table)
+
+
+def test_two_dask_workers_give_the_same_table_as_the_local_run(local_run, tmp_path):
+    grid, out, _ = local_run
+    info = sweep.run(grid, tmp_path / "dask", workers=2, progress=False)
+    assert info["computed"] == 12
+    pd.testing.assert_frame_equal(_table(tmp_path / "dask"), _table(out))
+
+
+def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
+    # 0.5 m of arm is fine, -1 m is refused by RadarConfig: that point fails, the other runs
+    text = (
+        TINY.replace("chirps = 8", "chirps = 8\narm_m = [0.1, -1.0]")
+        .replace("rcs_dbsm = [0.0, 10.0]", "rcs_dbsm = 10.0")
+        .replace("seeds = 6", "seeds = 2")
+    )
+    grid = _grid(tmp_path, text)
+    info = sweep.run(grid, tmp_path / "out", progress=False)
+    assert info["points"] == 4 and info["failed"] == 2 and info["missing"] == 0
+    table = _table(tmp_path / "out")
+    bad = table[table["config.arm_m"] == -1.0]
+    assert list(bad["status"]) == ["error", "error"]
+    assert bad["error"].str.contains("arm_m").all()
+    assert (table[table["config.arm_m"] == 0.1]["status"] == "ok").all()
+    again = sweep.run(grid, tmp_path / "out", progress=False)
+    assert again["computed"] == 0  # recorded failures are not retried
+
+
+def test_an_interrupted_sweep_resumes_with_only_the_missing_points(local_run, tmp_path):
+    grid, out, _ = local_run
+    seen = []
+
+    def stop_after_two(key):
+        seen.append(key)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt, match="10 of 12 points missing"):
+        sweep.run(grid, tmp_path / "out", progress=False, on_result=stop_after_two)
+    files = sorted((tmp_path / "out" / "points").glob("*.parquet"))
+    assert [f.stem for f in files] == sorted(seen)
+    stamps = {f.name: f.stat().st_mtime_ns for f in files}
+    info = sweep.run(grid, tmp_path / "out", progress=False)
+    assert info["reused"] == 2 and info["computed"] == 10
+    for f in files:
+        assert f.stat().st_mtime_ns == stamps[f.name]
+    pd.testing.assert_frame_equal(_table(tmp_path / "out"), _table(out))
+
+
+def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
+    local_run, tmp_path, compilation_cache
+):
+    """Run on 2 Dask workers in a subprocess, SIGKILL one worker once points are done, then the
+    whole run; the rerun computes only the points without a file and gives the local table."""
+    import psutil
+
+    grid, out, _ = local_run
+    target = tmp_path / "killed"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    env["ROTSIM_JAX_CACHE"] = compilation_cache
+    code = (
+        "from rotsim.cli import _enable_cache; from experiments import sweep; _enable_cache(); "
+        f"sweep.run({str(grid)!r}, {str(target)!r}, workers=2, progress=False)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)
+    try:
+        folder = target / "points"
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            if folder.is_dir() and len(list(folder.glob("*.parquet"))) >= 2:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"the sweep ended before it could be killed (rc {proc.returncode})")
+            time.sleep(0.2)
+        else:
+            pytest.fail("no point finished within 240 s")
+        kids = psutil.Process(proc.pid).children(recursive=True)
+        workers = [k for k in kids if "python" in k.name().lower()]
+        assert workers, "no worker process found"
+        workers[0].send_signal(signal.SIGKILL)
+        time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done = {f.name: f.stat().st_mtime_ns for f in (target / "points").glob("*.parquet")}
+    assert 2 <= len(done) < 12
+    info = sweep.run(grid, target, progress=False)
+    assert info["reused"] == len(done) and info["computed"] == 12 - len(done)
+    for name, stamp in done.items():
+        assert (target / "points" / name).stat().st_mtime_ns == stamp
+    pd.testing.assert_frame_equal(_table(target), _table(out))
+
+
+@pytest.mark.slow  # compiles the fit and the bound for this map: about 2 minutes on 2 cores
+def test_the_fit_records_result_codes_and_intervals(tmp_path):
+    # tests/test_fit.py's configuration: the fit's compiled functions are reused
+    text = (
+        TINY.replace('estimators = ["cfar"]', 'estimators = ["fit"]')
+        .replace("seeds = 6", "seeds = 1")
+        .replace(
+            "frames = 48\nfov_deg = 30.0\nchirps = 8", "frames = 160\nfov_deg = 72.0\nchirps = 16"
+        )
+    )
+    assert "frames = 160" in text
+    info = sweep.run(_grid(tmp_path, text), tmp_path / "out", progress=False)
+    assert info["computed"] == 2
+    table = _table(tmp_path / "out")
+    assert (table["status"] == "ok").all(), table["error"].tolist()
+    assert set(table["result"]) == {"successful"} and table["fit_ok"].all()
+    assert (table["range_lo"] < table["est_range_m"]).all()
+    assert (table["est_range_m"] < table["range_hi"]).all()
+    summary = pd.read_parquet(tmp_path / "out" / "summary.parquet")
+    assert list(summary["results"]) == ["successful:1", "successful:1"]
+    # the fit's errors are a few bounds at most (one seed, 10 dB apart)
+    ratio = np.abs(table["angle_err_deg"]) / table["crb_angle_deg"]
+    assert (ratio < 5).all(), ratio.tolist()

@@ -688,7 +688,7 @@ def _run_dask(batches, record, *, workers: int | None, scheduler: str | None) ->
         )
         client = Client(cluster)
     try:
-        cache = jax.config.jax_compilation_cache_dir
+        cache = getattr(jax.config, "jax_compilation_cache_dir", None)
         if cache:  # the workers share this process's persistent compilation cache
             client.run(_use_cache, cache)
         futures = [client.submit(run_batch, b, pure=False) for b in batches]

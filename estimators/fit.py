@@ -313,14 +313,20 @@ def correlation_length(resid: np.ndarray, axis: int) -> float:
     left out. White residuals give about 1.
     """
     x = np.moveaxis(np.asarray(resid, dtype=float), axis, -1)
-    x = x - np.nanmean(x)
-    var = np.nanmean(x * x)
-    if not np.isfinite(var) or var <= 0:
+    ok = np.isfinite(x)
+    if ok.sum() < 2:
+        return 1.0
+    x = np.where(ok, x - x[ok].mean(), 0.0)  # missing pixels add nothing to the sums below
+    var = float(np.sum(x * x) / ok.sum())
+    if not var > 0:
         return 1.0
     total = 1.0
     for lag in range(1, x.shape[-1] // 2):
-        rho = np.nanmean(x[..., lag:] * x[..., :-lag]) / var
-        if not np.isfinite(rho) or rho <= 0:
+        pairs = int(np.sum(ok[..., lag:] & ok[..., :-lag]))
+        if pairs == 0:
+            break
+        rho = float(np.sum(x[..., lag:] * x[..., :-lag])) / pairs / var
+        if rho <= 0:
             break
         total += 2.0 * rho
     return float(total)

@@ -163,6 +163,16 @@ def test_local_run_writes_tidy_tables_and_a_rerun_reuses_every_point(local_run):
     pd.testing.assert_frame_equal(_table(out), table)
 
 
+def test_the_snr_plot_is_drawn_from_the_summary(local_run, tmp_path):
+    from experiments.sweeps.plot import plot
+
+    _, out, _ = local_run
+    png = plot("snr", out, tmp_path / "snr.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(FileNotFoundError, match="run the sweep first"):
+        plot("snr", tmp_path / "nothing", tmp_path / "x.png")
+
+
 def test_two_dask_workers_give_the_same_table_as_the_local_run(local_run, tmp_path):
     grid, out, _ = local_run
     info = sweep.run(grid, tmp_path / "dask", workers=2, progress=False)

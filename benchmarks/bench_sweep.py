@@ -1,0 +1,134 @@
+"""Benchmark: sweep throughput, locally and on 2 Dask workers, and the map-domain draw against a
+straightforward numpy loop, in one run.
+
+    python benchmarks/bench_sweep.py [--seeds 6] [--out results/bench_sweep]
+
+1. The map draw: :func:`rotsim.mapsim.simulate_map` (jitted, chirps' exact statistics) against
+   the same draw written as a numpy loop over receivers and frames (numpy's generator, the
+   same expected signal power and noise per bin), on the paper's configuration (800 frames x
+   128 chirps x 138 bins x 4 receivers: 56 million complex draws). The two maps' means are
+   checked to agree first.
+2. Sweep points per minute: a grid of 2 RCS values x ``--seeds`` seeds of one target on the
+   paper's configuration with the fit, run into an empty folder (a) in this process and (b) on a
+   2-worker ``LocalCluster``. A first run fills JAX's persistent compilation cache, so both
+   timed runs load compiled code (a Dask worker would otherwise compile once itself).
+
+Prints a table of times and ratios (numpy or local over rotsim or Dask), and writes it as CSV.
+On a GPU machine the same script measures the GPU (JAX picks it); none was lent here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from experiments import sweep
+from rotsim import expected, mapsim
+from rotsim.cli import _enable_cache
+from rotsim.signal import Radar, no_clutter
+
+GRID = """
+[sweep]
+seeds = {seeds}
+estimators = ["fit"]
+
+[[targets]]
+range_m = 9.1
+angle_deg = 60.0
+rcs_dbsm = [-10.0, 0.0]
+"""
+
+
+def numpy_draw(radar: Radar, targets: expected.MapTargets, seed: int) -> np.ndarray:
+    """The chirp-exact reference-mode draw as a plain numpy loop."""
+    from rotsim import maps
+
+    cfg = radar.config
+    power = np.asarray(expected.signal_power(radar, targets, mode="reference"), dtype=float)
+    amp = np.sqrt(power)
+    half = np.sqrt(0.5 * np.asarray(expected.noise_power_per_bin(radar, mode="reference")))
+    peak = float(expected.leakage_peak(radar))
+    rng = np.random.default_rng(seed)
+    out = np.zeros((cfg.rx, *amp.shape))
+    for r in range(cfg.rx):
+        for f in range(cfg.frames):
+            z = rng.standard_normal((2, cfg.chirps, amp.shape[1]), dtype=np.float32)
+            re, im = amp[f] + half * z[0], half * z[1]
+            out[r, f] = np.mean(np.sqrt(re * re + im * im), axis=0) / peak
+    out[..., : maps.REFERENCE_ZERO] = 0.0
+    return out
+
+
+def bench_draw(repeats: int) -> tuple[float, float]:
+    radar = Radar(clutter=no_clutter())
+    t = expected.MapTargets(range_m=[9.1, 13.3], angle_deg=[30.0, 70.0], rcs_dbsm=-8.1)
+    a = mapsim.simulate_map(radar, t, jax.random.key(0)).intensity.values  # compile
+    b = numpy_draw(radar, t, 0)
+    m = expected.expected_map(radar, t).mean
+    live = np.asarray(m) > 0
+    for x in (a, b):  # both draw the model: their means agree to well under a percent
+        assert abs(x.mean(0)[live].mean() / np.asarray(m)[live].mean() - 1) < 0.01
+    t0 = time.perf_counter()
+    for k in range(repeats):
+        _ = mapsim.simulate_map(radar, t, jax.random.key(k + 1)).intensity.values
+    jx = (time.perf_counter() - t0) / repeats
+    t0 = time.perf_counter()
+    numpy_draw(radar, t, 1)
+    npy = time.perf_counter() - t0
+    return npy, jx
+
+
+def bench_sweep(seeds: int, root: Path) -> tuple[float, float, int]:
+    grid = root / "grid.toml"
+    grid.write_text(GRID.format(seeds=seeds))
+    sweep.run(grid, root / "warm", progress=False)  # fills the compilation cache
+    t0 = time.perf_counter()
+    info = sweep.run(grid, root / "local", progress=False)
+    local = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sweep.run(grid, root / "dask", workers=2, progress=False)
+    dask = time.perf_counter() - t0
+    return local, dask, info["points"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", type=Path, default=Path("results/bench_sweep"))
+    args = ap.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+    import os
+
+    os.environ.setdefault("ROTSIM_JAX_CACHE", str(root / "jax-cache"))
+    _enable_cache()
+    try:
+        npy, jx = bench_draw(args.repeats)
+        local, dask, n = bench_sweep(args.seeds, root)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    rows = [
+        ("map draw, paper config (s)", npy, jx, npy / jx, "numpy loop / rotsim"),
+        (f"sweep of {n} fit points (s)", local, dask, local / dask, "local / 2 Dask workers"),
+        ("points per minute", 60 * n / local, 60 * n / dask, local / dask, "Dask / local"),
+    ]
+    print(f"device: {jax.devices()[0].platform}, {os.cpu_count()} CPU cores visible")
+    print(f"{'':32s} {'baseline':>10s} {'rotsim':>10s} {'ratio':>7s}  baseline vs")
+    for name, a, b, r, what in rows:
+        print(f"{name:32s} {a:10.2f} {b:10.2f} {r:7.2f}  {what}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    with (args.out / "bench_sweep.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["measure", "baseline", "rotsim", "ratio", "baseline_vs"])
+        w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -8,6 +8,8 @@ straightforward numpy loop, in one run.
    same expected signal power and noise per bin), on the paper's configuration (800 frames x
    128 chirps x 138 bins x 4 receivers: 56 million complex draws). The two maps' means are
    checked to agree first.
+   And four seeds' draws of one point as a loop of the jitted draw against one ``jax.vmap``
+   over the seeds' keys (the same bits).
 2. Sweep points per minute: a grid of 2 RCS values x ``--seeds`` seeds of one target on the
    paper's configuration with the fit, run into an empty folder (a) in this process and (b) on a
    2-worker ``LocalCluster``. A first run fills JAX's persistent compilation cache, so both
@@ -85,6 +87,30 @@ def bench_draw(repeats: int) -> tuple[float, float]:
     return npy, jx
 
 
+def bench_vmap(seeds: int = 4) -> tuple[float, float]:
+    """The map draws of ``seeds`` seeds of one point: a loop of jitted draws against one
+    vmapped draw over the seeds' keys (what batching same-shaped points would do)."""
+    radar = Radar(clutter=no_clutter())
+    t = expected.MapTargets(range_m=[9.1, 13.3], angle_deg=[30.0, 70.0], rcs_dbsm=-8.1)
+    scat = expected.scatterers(radar.config, t)
+    keys = jax.random.split(jax.random.key(5), seeds)
+
+    def one(k):
+        return mapsim._draw(radar, scat, None, k, "reference", "hann", "chirps")
+
+    batched = jax.jit(jax.vmap(one))
+    loop = [one(k) for k in keys]  # compile both
+    jax.block_until_ready((loop, batched(keys)))
+    assert np.array_equal(np.asarray(loop[1]), np.asarray(batched(keys)[1]))  # same bits
+    t0 = time.perf_counter()
+    jax.block_until_ready([one(k) for k in keys])
+    t_loop = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(batched(keys))
+    t_vmap = time.perf_counter() - t0
+    return t_loop, t_vmap
+
+
 def bench_sweep(seeds: int, root: Path) -> tuple[float, float, int]:
     grid = root / "grid.toml"
     grid.write_text(GRID.format(seeds=seeds))
@@ -111,11 +137,13 @@ def main() -> None:
     _enable_cache()
     try:
         npy, jx = bench_draw(args.repeats)
+        t_loop, t_vmap = bench_vmap()
         local, dask, n = bench_sweep(args.seeds, root)
     finally:
         shutil.rmtree(root, ignore_errors=True)
     rows = [
         ("map draw, paper config (s)", npy, jx, npy / jx, "numpy loop / rotsim"),
+        ("4 seeds' draws (s)", t_loop, t_vmap, t_loop / t_vmap, "jit loop / vmap"),
         (f"sweep of {n} fit points (s)", local, dask, local / dask, "local / 2 Dask workers"),
         ("points per minute", 60 * n / local, 60 * n / dask, local / dask, "Dask / local"),
     ]

@@ -22,7 +22,9 @@ The steps:
 
 1. starts: the detections (default: the union of :func:`estimators.morph.detect_map` and
    :func:`estimators.cfar.detect_cfar`, merged within a bin and a degree), read off the map's
-   own axes and converted to physical range and angle (:func:`rotsim.expected.physical_axes`);
+   own axes and converted to physical range and angle (:func:`rotsim.expected.physical_axes`),
+   those within a bin and 2 deg of an earlier one merged into it (two starts on one target,
+   each solved with the other held, both wander off it);
    the RCS from a grid of trial values, the floor from the window's median;
 2. multi-start: without a window (``reference`` and ``magnitude`` maps) the misfit has false
    minima a fraction of a bin away, so every target is evaluated alone on a grid of range
@@ -30,8 +32,9 @@ The steps:
    points (vmapped, each target with its neighbours held) and keeps the best solve;
 3. the mismatch variance by moments (mean squared residual less the model variance), the
    weights recomputed, and every target refitted from its best start;
-4. pruning: a target whose removal raises its window's chi-square by less than ``min_delta_chi2``
-   is a false start and is dropped; of two that converge to the same place the stronger stays;
+4. pruning: of two that converge to the same place (within a bin and 2 deg) the stronger (RCS)
+   stays; then, with those duplicates gone, a target whose removal raises its window's
+   chi-square by less than ``min_delta_chi2`` is a false start and is dropped;
 5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
    target fitted once more with its neighbours at their new values: each target's optimistix
    result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
@@ -554,6 +557,16 @@ def fit_map(
         ],
         axis=1,
     )
+    # starts within a bin and 2 deg of an earlier one are one target (the duplicates rule of
+    # step 4): solved side by side, each would see the target explained by the other, held at
+    # its start, and wander off to fit noise, and both would be lost
+    first = _duplicates(
+        np.concatenate([start[:, :2], -np.arange(len(start))[:, None]], axis=1),
+        np.ones(len(start), dtype=bool),
+        dr,
+    )
+    merged = int(np.sum(~first))
+    start, f0, b0 = start[first], f0[first], b0[first]
     theta, log_floor, win, win_f, win_b, win_n, wdata, real = _prepare(
         problem, data, start, f0, b0, hf, hb, window_m, window_deg, mode
     )
@@ -568,7 +581,8 @@ def fit_map(
         problem, theta, log_floor, win_f, win_b, win_n, wdata, weight, real, offsets
     )
     hopeful = real & (gain >= 0.25 * min_delta_chi2)
-    pre_dropped = int(real.sum() - hopeful.sum())
+    grid_dropped = int(real.sum() - hopeful.sum())
+    pre_dropped = merged + grid_dropped
     if not hopeful.any():
         empty.dropped = pre_dropped
         return empty
@@ -576,7 +590,7 @@ def fit_map(
     picks = np.stack([_best_offsets(per_offset[t], starts, 2) for t in range(size)])
     start_r = theta[:, 0:1] + offsets[picks]
     start_rcs = np.take_along_axis(rcs_at, picks, axis=1)
-    if pre_dropped:
+    if grid_dropped:
         keep0 = hopeful[:size]
         start = theta[keep0]
         theta, log_floor, win, win_f, win_b, win_n, wdata, real = _prepare(
@@ -628,13 +642,18 @@ def fit_map(
     best = np.array(vals)[:, 0]
     best[~real] = np.concatenate([theta, log_floor[:, None]], axis=1)[~real]
 
-    # 4. prune false starts and duplicates
-    th, lf = jnp.asarray(best[:, :3]), jnp.asarray(best[:, 3])
+    # 4. prune duplicates, then false starts: two starts that converged to one target share its
+    # power, so each one's removal costs little while the other stays; the stronger is kept and
+    # the chi-square test runs with the weaker one gone (testing first dropped both)
+    unique = _duplicates(best, real, dr)
+    pruned = best[:, :3].copy()
+    pruned[~unique, 2] = DEAD_RCS_DB
+    th, lf = jnp.asarray(pruned), jnp.asarray(best[:, 3])
     with_t, without = (
         np.asarray(x) for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
     )
     delta = without - with_t
-    keep = _prune(best, delta, real, min_delta_chi2, dr)
+    keep = _prune(best, delta, unique, min_delta_chi2, dr)
     dropped = pre_dropped + int(real.sum() - keep.sum())
     if not keep.any():
         empty.dropped = dropped
@@ -839,6 +858,18 @@ def _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real) -> jax.Array:
     s, c = _raw_moments(problem, th, lf, win_f, win_b, win_n, wdata)
     v = np.maximum(np.asarray(s) / np.maximum(np.asarray(c), 1), 0.0)
     return jnp.asarray(np.where(real, v, 0.0))
+
+
+def _duplicates(best: np.ndarray, real: np.ndarray, dr: float) -> np.ndarray:
+    """Real targets that are not within a bin and 2 deg of a stronger (higher RCS) one."""
+    keep = real & np.all(np.isfinite(best), axis=1)
+    for i in np.argsort(-np.where(keep, best[:, 2], -np.inf)):
+        if not keep[i]:
+            continue
+        near = (np.abs(best[:, 0] - best[i, 0]) < dr) & (np.abs(best[:, 1] - best[i, 1]) < 2.0)
+        near[i] = False
+        keep &= ~(near & (best[:, 2] <= best[i, 2]))
+    return keep
 
 
 def _prune(best: np.ndarray, delta: np.ndarray, real: np.ndarray, min_delta: float, dr: float):

@@ -50,9 +50,10 @@ point whose simulation or estimation raises is recorded with its error (``status
 and the sweep goes on; delete its file to retry it.
 
 Batching: the points of one configuration and scene run as a batch in one task (the radar, the
-truth and the Cramer-Rao bound computed once). Vectorising the map draws of a batch's seeds
-with ``jax.vmap`` was measured no faster on the CPU (the draw is bound by the random-number
-generation, not by dispatch; see ``benchmarks/bench_sweep.py``), so the seeds run in turn.
+truth and the Cramer-Rao bound computed once), their seeds in turn: the estimators (detectors,
+the fit's solves) are not vmappable, and a vmap of the map draws over a batch's seeds is
+compared with the loop in ``benchmarks/bench_sweep.py`` (the draw is bound by the random-number
+generation, not by dispatch).
 Distributed runs send batches to Dask workers; each worker process keeps its compiled
 functions from batch to batch.
 """

@@ -74,6 +74,21 @@ def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
     assert list(table.columns) == fit.FIT_COLUMNS and len(table) == 4
 
 
+def test_two_starts_on_one_target_keep_it():
+    """Morph and CFAR often both report a target, a bin and a degree or so apart; solved side by
+    side, each start saw the target explained by the other and both wandered off (seen in a
+    sweep: a -5 dBsm target at 9.1 m lost). Starts within a bin and 2 deg are one target."""
+    ds, radar = model_map(seed=11)
+    twin = TRUTH[:1, :2] + np.array([[0.02, 1.07]])
+    starts = to_labels(ds, np.concatenate([TRUTH[:, :2], twin]))
+    sol = fit.fit_map(ds, pd.DataFrame(starts, columns=["range_m", "angle_deg"]), radar=radar)
+    assert sol.count == 4 and sol.dropped == 1
+    got = np.stack([sol.range_m, sol.angle_deg], 1)[np.argsort(sol.range_m)]
+    want = TRUTH[np.argsort(TRUTH[:, 0]), :2]
+    np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.05)
+    np.testing.assert_array_less(np.abs(got[:, 1] - want[:, 1]), 2.0)
+
+
 def test_correlated_residuals_widen_the_covariance_by_their_correlation_area():
     """Noise averaged over 3 neighbouring frames (its SD kept): 1 + 2 (2/3 + 1/3) = 3 frames
     make one independent sample, so the fit must find a correlation area near 3 and widen the

@@ -163,6 +163,18 @@ def test_local_run_writes_tidy_tables_and_a_rerun_reuses_every_point(local_run):
     pd.testing.assert_frame_equal(_table(out), table)
 
 
+def test_the_cli_runs_a_grid_and_names_a_bad_key(local_run, tmp_path, capsys):
+    from rotsim.cli import main
+
+    grid, out, _ = local_run
+    assert main(["sweep", "--grid", str(grid), "--out", str(out), "--quiet"]) == 0
+    assert "12 points: 0 computed, 12 reused, 0 missing, 0 failed" in capsys.readouterr().out
+    bad = _grid(tmp_path, TINY.replace("fov_deg = 30.0", "fov = 30.0"), "bad.toml")
+    assert main(["sweep", "--grid", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "unknown key 'config.fov'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # nothing written for a bad grid
+
+
 def test_the_snr_plot_is_drawn_from_the_summary(local_run, tmp_path):
     from experiments.sweeps.plot import plot
 

@@ -50,7 +50,7 @@ def _lines(ax, s: pd.DataFrame, x: str, y: str, group: str | None, label: str) -
         for gv in groups:
             sel = (s["estimator"].astype(str) == est).to_numpy()
             if group is not None:
-                sel &= (s[group] == gv).to_numpy()
+                sel = sel & (s[group] == gv).to_numpy()
             xs, ys = s[x].to_numpy(float)[sel], s[y].to_numpy(float)[sel]
             order = np.argsort(xs)
             c, m = STYLE.get(est, ("k", "x"))
@@ -59,11 +59,16 @@ def _lines(ax, s: pd.DataFrame, x: str, y: str, group: str | None, label: str) -
             ax.plot(xs[order], ys[order], ls, color=c, marker=m, label=text)
 
 
-def _bound(ax, s: pd.DataFrame, x: str, y: str) -> None:
+def _bound(ax, s: pd.DataFrame, x: str, y: str, group: str | None = None) -> None:
+    """The Cramer-Rao bound along ``x``, a dotted line per value of ``group``."""
     first = (s["estimator"] == s["estimator"].iloc[0]).to_numpy()
-    xs, ys = s[x].to_numpy(float)[first], s[y].to_numpy(float)[first]
-    order = np.argsort(xs)
-    ax.plot(xs[order], ys[order], ":", color="k", label="Cramer-Rao bound")
+    groups = [None] if group is None else sorted(set(s[group].tolist()))
+    for n, gv in enumerate(groups):
+        sel = first if gv is None else first & (s[group] == gv).to_numpy()
+        xs, ys = s[x].to_numpy(float)[sel], s[y].to_numpy(float)[sel]
+        order = np.argsort(xs)
+        label = "Cramer-Rao bound" if n == 0 else None
+        ax.plot(xs[order], ys[order], ":", color="k", label=label)
 
 
 def plot(kind: str, folder: str | Path, out: str | Path) -> Path:
@@ -79,7 +84,7 @@ def plot(kind: str, folder: str | Path, out: str | Path) -> Path:
         ax = axes[0]
         s = s.assign(bin_deg=s["config.fov_deg"] / s["config.frames"])
         _lines(ax, s, "bin_deg", "angle_rmse", "config.fov_deg", "{est}, FoV {g:g} deg")
-        _bound(ax, s, "bin_deg", "crb_angle_deg")
+        _bound(ax, s, "bin_deg", "crb_angle_deg", "config.fov_deg")
         ax.set_xlabel("angle bin FoV / frames (deg)")
         ax.set_ylabel("angle RMSE (deg)")
         ax.set_yscale("log")
@@ -90,7 +95,7 @@ def plot(kind: str, folder: str | Path, out: str | Path) -> Path:
         bw = s["config.slope_hz_per_s"] * s["config.samples"] / fs
         s = s.assign(bin_m=SPEED_OF_LIGHT / (2 * bw))
         _lines(ax, s, "bin_m", "range_rmse", "config.samples", "{est}, {g} samples")
-        _bound(ax, s, "bin_m", "crb_range_m")
+        _bound(ax, s, "bin_m", "crb_range_m", "config.samples")
         ax.set_xlabel("range bin c / 2B (m)")
         ax.set_ylabel("range RMSE (m)")
         ax.set_xscale("log")

@@ -9,11 +9,12 @@ straightforward numpy loop, in one run.
    128 chirps x 138 bins x 4 receivers: 56 million complex draws). The two maps' means are
    checked to agree first.
    And four seeds' draws of one point as a loop of the jitted draw against one ``jax.vmap``
-   over the seeds' keys (the same bits).
+   over the seeds' keys (the same draws to float rounding; not the same bits).
 2. Sweep points per minute: a grid of 2 RCS values x ``--seeds`` seeds of one target on the
-   paper's configuration with the fit, run into an empty folder (a) in this process and (b) on a
-   2-worker ``LocalCluster``. A first run fills JAX's persistent compilation cache, so both
-   timed runs load compiled code (a Dask worker would otherwise compile once itself).
+   paper's configuration with the fit, batches of 2 seeds, run into an empty folder (a) in a
+   fresh process and (b) on a fresh 2-worker ``LocalCluster``, both timed from the start of
+   their processes. A first run fills JAX's persistent compilation cache, so both load
+   compiled code (each still traces the functions once per process).
 
 Prints a table of times and ratios (numpy or local over rotsim or Dask), and writes it as CSV.
 On a GPU machine the same script measures the GPU (JAX picks it); none was lent here.
@@ -24,6 +25,8 @@ from __future__ import annotations
 import argparse
 import csv
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -40,6 +43,7 @@ GRID = """
 [sweep]
 seeds = {seeds}
 estimators = ["fit"]
+batch = 2
 
 [[targets]]
 range_m = 9.1
@@ -101,7 +105,11 @@ def bench_vmap(seeds: int = 4) -> tuple[float, float]:
     batched = jax.jit(jax.vmap(one))
     loop = [one(k) for k in keys]  # compile both
     jax.block_until_ready((loop, batched(keys)))
-    assert np.array_equal(np.asarray(loop[1]), np.asarray(batched(keys)[1]))  # same bits
+    # the same draws, but not the same bits: XLA fuses the batched chirp means differently,
+    # so a vmapped batch would make a point's map depend on its batch
+    diff = float(np.max(np.abs(np.asarray(loop[1]) - np.asarray(batched(keys)[1]))))
+    assert diff < 1e-5 * float(np.max(np.abs(np.asarray(loop[1])))), diff
+    print(f"vmap against the loop: largest difference {diff:.3g} (same draws, other rounding)")
     t0 = time.perf_counter()
     jax.block_until_ready([one(k) for k in keys])
     t_loop = time.perf_counter() - t0
@@ -115,9 +123,16 @@ def bench_sweep(seeds: int, root: Path) -> tuple[float, float, int]:
     grid = root / "grid.toml"
     grid.write_text(GRID.format(seeds=seeds))
     sweep.run(grid, root / "warm", progress=False)  # fills the compilation cache
+    # the local run in a fresh process too: both sides trace the functions again and load the
+    # compiled code from the persistent cache (this process has it all in memory already)
+    code = (
+        "from rotsim.cli import _enable_cache; from experiments import sweep; _enable_cache(); "
+        f"sweep.run({str(grid)!r}, {str(root / 'local')!r}, progress=False)"
+    )
     t0 = time.perf_counter()
-    info = sweep.run(grid, root / "local", progress=False)
+    subprocess.run([sys.executable, "-c", code], check=True)
     local = time.perf_counter() - t0
+    info = {"points": len(sweep.load_grid(grid).points())}
     t0 = time.perf_counter()
     sweep.run(grid, root / "dask", workers=2, progress=False)
     dask = time.perf_counter() - t0

@@ -50,10 +50,11 @@ point whose simulation or estimation raises is recorded with its error (``status
 and the sweep goes on; delete its file to retry it.
 
 Batching: the points of one configuration and scene run as a batch in one task (the radar, the
-truth and the Cramer-Rao bound computed once), their seeds in turn: the estimators (detectors,
-the fit's solves) are not vmappable, and a vmap of the map draws over a batch's seeds is
-compared with the loop in ``benchmarks/bench_sweep.py`` (the draw is bound by the random-number
-generation, not by dispatch).
+truth and the Cramer-Rao bound computed once), their seeds in turn. The estimators (detectors,
+the fit's solves) are not vmappable, and a ``jax.vmap`` of a batch's map draws over the seeds
+was measured slower than the loop (4.10 s against 2.75 s for 4 seeds on 2 cores,
+``benchmarks/bench_sweep.py``) and not bit-identical to it (XLA fuses the batched means
+differently), which would make a point's map depend on its batch; so it is not used.
 Distributed runs send batches to Dask workers; each worker process keeps its compiled
 functions from batch to batch.
 """

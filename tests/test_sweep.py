@@ -239,7 +239,12 @@ def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
     whole run; the rerun computes only the points without a file and gives the local table."""
     import psutil
 
-    grid, out, _ = local_run
+    # 48 points of one seed each, so the run is still busy when it is killed (local_run: this
+    # process has compiled everything and the cache holds it)
+    text = TINY.replace("seeds = 6", "seeds = 24\nbatch = 1")
+    grid = _grid(tmp_path, text, "big.toml")
+    ref = sweep.run(grid, tmp_path / "ref", progress=False)
+    assert ref["computed"] == 48
     target = tmp_path / "killed"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     env["ROTSIM_JAX_CACHE"] = compilation_cache
@@ -270,12 +275,13 @@ def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     done = {f.name: f.stat().st_mtime_ns for f in (target / "points").glob("*.parquet")}
-    assert 2 <= len(done) < 12
+    print(f"{len(done)} of 48 points on disk when the run was killed")
+    assert 2 <= len(done) < 48
     info = sweep.run(grid, target, progress=False)
-    assert info["reused"] == len(done) and info["computed"] == 12 - len(done)
+    assert info["reused"] == len(done) and info["computed"] == 48 - len(done)
     for name, stamp in done.items():
         assert (target / "points" / name).stat().st_mtime_ns == stamp
-    pd.testing.assert_frame_equal(_table(target), _table(out))
+    pd.testing.assert_frame_equal(_table(target), _table(tmp_path / "ref"))
 
 
 @pytest.mark.slow  # compiles the fit and the bound for this map: about 2 minutes on 2 cores

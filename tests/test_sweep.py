@@ -192,6 +192,37 @@ def test_two_dask_workers_give_the_same_table_as_the_local_run(local_run, tmp_pa
     pd.testing.assert_frame_equal(_table(tmp_path / "dask"), _table(out))
 
 
+def test_a_running_scheduler_gives_the_same_table(local_run, tmp_path):
+    from dask.distributed import LocalCluster
+
+    grid, out, _ = local_run
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        info = sweep.run(
+            grid, tmp_path / "sched", scheduler=cluster.scheduler_address, progress=False
+        )
+    assert info["computed"] == 12
+    pd.testing.assert_frame_equal(_table(tmp_path / "sched"), _table(out))
+
+
+def test_exact_runs_the_if_simulator(tmp_path):
+    """--exact: the same grid on the IF simulator (one seed): other maps, other keys, the
+    target still found near its truth."""
+    text = TINY.replace("seeds = 6", "seeds = 1").replace(
+        "rcs_dbsm = [0.0, 10.0]", "rcs_dbsm = 10.0"
+    )
+    grid = _grid(tmp_path, text)
+    exact = sweep.run(grid, tmp_path / "if", exact=True, progress=False)
+    domain = sweep.run(grid, tmp_path / "map", progress=False)
+    assert exact["computed"] == domain["computed"] == 1
+    a, b = _table(tmp_path / "if"), _table(tmp_path / "map")
+    assert (a["status"] == "ok").all(), a["error"].tolist()
+    assert a["key"].iloc[0] != b["key"].iloc[0]
+    assert a["matched"].all()
+    assert abs(a["range_err_m"].iloc[0]) < 0.3 and abs(a["angle_err_deg"].iloc[0]) < 3.0
+
+
 def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     # 0.5 m of arm is fine, -1 m is refused by RadarConfig: that point fails, the other runs
     text = (

@@ -414,7 +414,7 @@ def _setting(p: Point) -> _Setting:
         scat = expected.scatterers(radar.config, mt, quad=_quad(mt))
         truth = np.stack([np.asarray(mt.range_m), np.asarray(mt.angle_deg)], axis=1)
         names = [f"target-{i}" for i in range(mt.count)]
-        if np.any(np.asarray(mt.range_extent_m) > 0) or np.any(np.asarray(mt.angle_extent_deg) > 0):
+        if _quad(mt) > 1:  # extended targets: no point-target bound
             crb = np.full((mt.count, 2), np.nan)
             source = scat
         else:
@@ -439,19 +439,10 @@ def _snr_db(radar, scat, mode: str) -> np.ndarray:
     noise = np.asarray(expected.noise_power_per_bin(radar, mode=mode), dtype=float)
     out = []
     for t in range(int(scat.targets)):
-        keep = np.asarray(scat.target) == t
-        part = type(scat)(
-            pos=scat.pos[keep],
-            vel=scat.vel[keep],
-            rcs_m2=scat.rcs_m2[keep],
-            spec_m2=scat.spec_m2[keep],
-            normal_rad=scat.normal_rad[keep],
-            lobe=scat.lobe[keep],
-            target=scat.target[keep] * 0,
-            swerling=scat.swerling[t : t + 1],
-        )
-        power = np.asarray(expected.scatterer_power(radar, part, mode=mode, leakage=False))
-        out.append(10 * np.log10(np.max(power / noise[None, :])))
+        # the other targets' scatterers weighted out through the Swerling-factor input
+        alone = (scat.target == t).astype(float)
+        power = expected.scatterer_power(radar, scat, mode=mode, leakage=False, power_factor=alone)
+        out.append(10 * np.log10(np.max(np.asarray(power) / noise[None, :])))
     return np.asarray(out)
 
 

@@ -35,8 +35,7 @@ import jax
 import numpy as np
 
 from experiments import sweep
-from rotsim import expected, mapsim
-from rotsim.cli import _enable_cache
+from rotsim import expected, jaxcache, mapsim
 from rotsim.signal import Radar, no_clutter
 
 GRID = """
@@ -126,7 +125,7 @@ def bench_sweep(seeds: int, root: Path) -> tuple[float, float, int]:
     # the local run in a fresh process too: both sides trace the functions again and load the
     # compiled code from the persistent cache (this process has it all in memory already)
     code = (
-        "from rotsim.cli import _enable_cache; from experiments import sweep; _enable_cache(); "
+        "from rotsim import jaxcache; from experiments import sweep; jaxcache.enable(); "
         f"sweep.run({str(grid)!r}, {str(root / 'local')!r}, progress=False)"
     )
     t0 = time.perf_counter()
@@ -149,7 +148,7 @@ def main() -> None:
     import os
 
     os.environ.setdefault("ROTSIM_JAX_CACHE", str(root / "jax-cache"))
-    _enable_cache()
+    jaxcache.enable()
     try:
         npy, jx = bench_draw(args.repeats)
         t_loop, t_vmap = bench_vmap()

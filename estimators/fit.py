@@ -27,14 +27,19 @@ The steps:
    each solved with the other held, both wander off it);
    the RCS from a grid of trial values, the floor from the window's median;
 2. multi-start: without a window (``reference`` and ``magnitude`` maps) the misfit has false
-   minima a fraction of a bin away, so every target is evaluated alone on a grid of range
-   offsets (+-2 bins, 1/8-bin steps) and RCS values, solved from the ``starts`` best grid
-   points (vmapped, each target with its neighbours held) and keeps the best solve;
+   minima a fraction of a bin away, so every target is evaluated on a grid of range offsets
+   (+-2 bins, 1/8-bin steps) and RCS values, solved from the ``starts`` best grid points
+   (vmapped) and keeps the best solve. Starts are taken strongest first, as CLEAN takes the
+   brightest source (:func:`_initial_grid`): in rounds, each start evaluated and then solved
+   with the stronger starts whose windows share its pixels held at their solutions, so two
+   detections of one target (CFAR splits a beam-wide response) do not each explain it,
+   hold each other and both wander off;
 3. the mismatch variance by moments (mean squared residual less the model variance), the
    weights recomputed, and every target refitted from its best start;
 4. pruning: of two that converge to the same place (within a bin and 2 deg) the stronger (RCS)
    stays; then, with those duplicates gone, a target whose removal raises its window's
-   chi-square by less than ``min_delta_chi2`` is a false start and is dropped;
+   chi-square by less than ``min_delta_chi2`` times the window's residual correlation area
+   (step 6) is a false start and is dropped;
 5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
    target fitted once more with its neighbours at their new values: each target's optimistix
    result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
@@ -81,12 +86,14 @@ from rotsim.signal import Radar
 __all__ = [
     "FIT_COLUMNS",
     "RESULT_NAMES",
+    "Background",
     "FitSolution",
     "correlation_area",
     "fit_map",
     "initial_detections",
     "map_data",
     "map_radar",
+    "site_background",
 ]
 
 # optimistix's result codes, in its order (the integer written to the table)
@@ -139,12 +146,21 @@ def map_data(ds: xr.Dataset) -> tuple[np.ndarray, int]:
     return values.mean(axis=0), values.shape[0]
 
 
-def initial_detections(ds: xr.Dataset) -> pd.DataFrame:
-    """Union of the morphological and CFAR detections, merged within a bin and a degree."""
+def initial_detections(ds: xr.Dataset, background: xr.Dataset | None = None) -> pd.DataFrame:
+    """Union of the morphological and CFAR detections, merged within a bin and a degree; with
+    a ``background`` map, also CFAR on the map less the background (its power subtracted).
+
+    The subtracted map alone is not enough: a faint target beside a bright static return
+    loses to the return's own fluctuation there, which the plain map's CFAR (whose training
+    cells hold the return) still passes. The fit drops the starts its model's background
+    explains."""
     from estimators.cfar import detect_cfar
     from estimators.morph import detect_map
 
-    parts = [detect_map(ds)[["range_m", "angle_deg"]], detect_cfar(ds)[["range_m", "angle_deg"]]]
+    parts = [detect_map(ds), detect_cfar(ds)]
+    if background is not None:
+        parts.append(detect_cfar(ds, background=background))
+    parts = [p[["range_m", "angle_deg"]] for p in parts]
     det = pd.concat(parts, ignore_index=True).to_numpy(dtype=float).reshape(-1, 2)
     dr = float(np.median(np.diff(ds["range_m"].values)))
     keep: list[np.ndarray] = []
@@ -152,6 +168,72 @@ def initial_detections(ds: xr.Dataset) -> pd.DataFrame:
         if not any(abs(d[0] - k[0]) <= dr and abs(d[1] - k[1]) <= 1.0 for k in keep):
             keep.append(d)
     return pd.DataFrame(np.array(keep).reshape(-1, 2), columns=["range_m", "angle_deg"])
+
+
+@dataclass(frozen=True)
+class Background:
+    """A site's static returns, from a map of the site without targets (:func:`site_background`).
+
+    ``power``: the signal power per pixel (FFT counts^2, the leakage's taken out) whose
+    expected map is the background map (:func:`rotsim.expected.power_from_map`); the fit adds
+    it to every target's power (static returns and targets add in power, as the targets do).
+    ``variance``: the variance of the background map's receivers' mean about that expectation,
+    added to the model's: the background is itself one noisy sweep.
+    """
+
+    power: np.ndarray  # (angle, range) of the mode's map
+    variance: np.ndarray
+
+
+def _config_radar(ds: xr.Dataset, name: str) -> dict:
+    try:
+        return json.loads(ds.attrs["config"])["radar"]
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(
+            f"{name} carries no radar configuration (attrs['config']['radar'])"
+        ) from err
+
+
+def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = None) -> Background:
+    """The static background of ``ds``'s site from ``empty``, a map of it without targets.
+
+    ``empty`` must be the same kind of map: same mode, same axes and the same stored radar
+    configuration (the sweep it was made with); its receivers are averaged like ``ds``'s.
+    Raises ValueError naming what differs.
+    """
+    check_map(empty, "background")
+    check_map(ds, "ds")
+    mode = str(ds.attrs.get("mode"))
+    if empty.attrs.get("mode") != mode:
+        raise ValueError(
+            f"background is a {empty.attrs.get('mode')!r} map, expected {mode!r} like ds"
+        )
+    for coord in ("angle_deg", "range_m"):
+        a, b = np.asarray(ds[coord].values), np.asarray(empty[coord].values)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=0.0, atol=1e-9):
+            raise ValueError(
+                f"background's {coord} axis ({b.size} values, {b[:1]}..{b[-1:]}) differs from "
+                f"ds's ({a.size} values, {a[:1]}..{a[-1:]}): record it with the same sweep"
+            )
+    mine, theirs = _config_radar(ds, "ds"), _config_radar(empty, "background")
+    same = lambda k: json.dumps(mine.get(k)) == json.dumps(theirs.get(k))  # noqa: E731 (NaN==NaN)
+    differ = sorted(k for k in set(mine) | set(theirs) if not same(k))
+    if differ:
+        first = differ[0]
+        raise ValueError(
+            f"background was made with another radar configuration: {', '.join(differ)} differ "
+            f"({first} is {theirs.get(first)!r}, ds has {mine.get(first)!r})"
+        )
+    radar = map_radar(ds, radar)
+    window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
+    values, n_rx = map_data(empty)
+    total = expected.power_from_map(radar, jnp.asarray(values), mode=mode, window_name=window)
+    _, fft_bins = expected.map_bins(radar.config, mode, None)
+    leak = expected.leakage_power(radar, window if mode == "calibrated" else "rect")[fft_bins]
+    var = expected.map_from_power(radar, total, mode=mode, window_name=window).variance / n_rx
+    # zeroed bins (value 0) invert to no power, so they clip to zero with the rest
+    power = total - leak[None, :]
+    return Background(np.maximum(np.asarray(power), 0.0), np.asarray(var))
 
 
 @dataclass(frozen=True)
@@ -184,15 +266,23 @@ class _Problem(eqx.Module):
     mode: str = eqx.field(static=True)
     window_name: str = eqx.field(static=True)
     rx: int = eqx.field(static=True)
+    # the site's static returns (signal power per pixel of the whole map, leakage apart) and
+    # the variance the background map's own noise adds to the model there (see Background)
+    background: jax.Array | None = None
+    background_var: jax.Array | None = None
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
         ``nb`` (the window's own target and its nearest neighbours)."""
-        return self.from_power(self.window_power(theta[nb], frames, bins), log_floor, bins)
+        mean, var = self.from_power(self.window_power(theta[nb], frames, bins), log_floor, bins)
+        if self.background_var is not None:
+            var = var + self.background_var[frames[:, None], bins[None, :]]
+        return mean, var
 
     def window_power(self, theta, frames, bins, leakage=True):
-        """Signal power of targets ``theta`` (rows of range, angle, RCS) in one window."""
-        return expected.signal_power(
+        """Signal power of targets ``theta`` (rows of range, angle, RCS) in one window, with
+        ``leakage`` also the leakage's and the static background's."""
+        power = expected.signal_power(
             self.radar,
             _targets(theta),
             mode=self.mode,
@@ -201,6 +291,9 @@ class _Problem(eqx.Module):
             bins=bins,
             leakage=leakage,
         )
+        if leakage and self.background is not None:
+            power = power + self.background[frames[:, None], bins[None, :]]
+        return power
 
     def from_power(self, power, log_floor, bins):
         """Mean and variance of the receivers' mean map from a window's signal power."""
@@ -227,15 +320,30 @@ class _Problem(eqx.Module):
         return jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0) + mismatch), 0.0)
 
 
+def make_problem(radar, mode, window_name, rx, background: Background | None) -> _Problem:
+    """The misfit's fixed pieces, with the static ``background`` when there is one."""
+    if background is None:
+        return _Problem(radar=radar, mode=mode, window_name=window_name, rx=rx)
+    return _Problem(
+        radar=radar,
+        mode=mode,
+        window_name=window_name,
+        rx=rx,
+        background=jnp.asarray(background.power),
+        background_var=jnp.asarray(background.variance),
+    )
+
+
 def _solver(rtol: float, atol: float) -> optx.LevenbergMarquardt:
     return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
 
 @eqx.filter_jit
 def _local_fits(
-    problem, theta, log_floor, starts, win_f, win_b, win_n, data, weight, max_steps, tol
+    problem, theta, log_floor, starts, idx, win_f, win_b, win_n, data, weight, max_steps, tol
 ):
-    """Fit every (target, start) pair in its own window, neighbours held: vmapped LM."""
+    """Fit targets ``idx`` from each of their ``starts`` (len(idx), S, 4), each in its own
+    window with the others held at ``theta``: vmapped LM."""
     solver = _solver(*tol)
 
     def one(t, start):
@@ -246,8 +354,7 @@ def _local_fits(
         r = problem.residuals(sol.value, args)
         return sol.value, jnp.sum(r * r), sol.result._value, sol.stats["num_steps"]
 
-    t_idx = jnp.arange(theta.shape[0])
-    return jax.vmap(lambda s: jax.vmap(one)(t_idx, s), in_axes=1, out_axes=1)(starts)
+    return jax.vmap(lambda s: jax.vmap(one)(idx, s), in_axes=1, out_axes=1)(starts)
 
 
 @eqx.filter_jit
@@ -384,6 +491,7 @@ class FitSolution:
     mode: str = "reference"
     dropped: int = 0
     window_name: str = "hann"
+    background: Background | None = field(default=None, repr=False)
 
     @property
     def count(self) -> int:
@@ -447,6 +555,7 @@ def fit_map(
     rtol: float = 1e-4,
     atol: float = 1e-4,
     throw: bool = False,
+    background: xr.Dataset | None = None,
 ) -> FitSolution:
     """Refine detections on a map by fitting the expected map to it.
 
@@ -471,7 +580,8 @@ def fit_map(
     max_steps : int
         Levenberg-Marquardt steps per target's solve; the joint fit gets four times as many.
     min_delta_chi2 : float
-        A target must lower its window's chi-square by this much to stay (25: five sigma).
+        A target must lower its window's chi-square by this much to stay (25: five sigma),
+        the drop divided by the window's residual correlation area (:func:`correlation_area`).
     max_chi2_dof : float
         Above this chi-square per degree of freedom in its window a target's fit is poor.
     rtol, atol : float
@@ -479,6 +589,12 @@ def fit_map(
         sits in a flat valley where smaller steps are rounding noise).
     throw : bool
         Raise when the joint fit does not succeed (default: report it in ``result``).
+    background : xarray.Dataset, optional
+        A map of the same site without targets, made with the same sweep (an empty-scene
+        recording; :func:`site_background` says what must agree). Its static returns (ground
+        clutter, walls, poles) are held in the model, added in power to the targets', and its
+        own noise in the weights; CFAR's starts come from the map less the background.
+        Without it the fit sees every bright static return as a target.
 
     Returns
     -------
@@ -518,7 +634,7 @@ def fit_map(
             f"{(phys_a.size, phys_r.size)}"
         )
     if detections is None:
-        detections = initial_detections(ds)
+        detections = initial_detections(ds, background)
     det = np.asarray(
         detections[["range_m", "angle_deg"]]
         if isinstance(detections, pd.DataFrame)
@@ -526,7 +642,8 @@ def fit_map(
         dtype=float,
     ).reshape(-1, 2)
     window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
-    problem = _Problem(radar=radar, mode=mode, window_name=window, rx=n_rx)
+    static = None if background is None else site_background(ds, background, radar=radar)
+    problem = make_problem(radar, mode, window, n_rx, static)
     empty = FitSolution(
         *(np.zeros(0) for _ in range(4)),
         covariance=np.zeros((0, PARAMS, PARAMS)),
@@ -571,16 +688,28 @@ def fit_map(
         problem, data, start, f0, b0, hf, hb, window_m, window_deg, mode
     )
     size = theta.shape[0]
-    # RCS from a grid of trial values, each target alone; a start whose best RCS lowers its
-    # window's chi-square by less than a quarter of min_delta_chi2 is dropped before any solve
+    # RCS from a grid of trial values, strongest start first with the stronger ones held; a
+    # start whose best RCS lowers its window's chi-square by less than a quarter of
+    # min_delta_chi2 is dropped before any solve
     weight = _all_weights(
         problem, jnp.asarray(_dead(theta)), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
     )
     offsets = np.linspace(-GRID_BINS * dr, GRID_BINS * dr, 8 * GRID_BINS + 1)
-    per_offset, rcs_at, gain = _initial_grid(
-        problem, theta, log_floor, win_f, win_b, win_n, wdata, weight, real, offsets
+    per_offset, rcs_at, rounds = _initial_grid(
+        problem,
+        theta,
+        log_floor,
+        win_f,
+        win_b,
+        win_n,
+        wdata,
+        weight,
+        real,
+        offsets,
+        0.25 * min_delta_chi2,
+        (2.0 * window_m, 2.0 * window_deg),  # windows that share pixels
     )
-    hopeful = real & (gain >= 0.25 * min_delta_chi2)
+    hopeful = rounds >= 0
     grid_dropped = int(real.sum() - hopeful.sum())
     pre_dropped = merged + grid_dropped
     if not hopeful.any():
@@ -611,31 +740,46 @@ def fit_map(
         start_rcs = np.concatenate(
             [start_rcs[keep0], np.full((size - n_kept, starts), DEAD_RCS_DB)]
         )
+        rounds = np.concatenate([rounds[keep0], np.full(size - n_kept, -1)])
     theta[:, 2] = np.where(real, start_rcs[:, 0], DEAD_RCS_DB)
     tol = (rtol, atol)
 
-    # 2. multi-start over sub-bin range offsets, neighbours held at their starts
+    # 2. multi-start over sub-bin range offsets, in the grid's rounds (strongest first): each
+    # round's starts solved with the earlier rounds' targets held at their solutions, the
+    # later ones absent, so a second start on a target finds it explained and fades
     st = np.concatenate([theta, log_floor[:, None]], axis=1)
     st = np.repeat(st[:, None, :], starts, axis=1)
     st[:, :, 0] = start_r
     st[:, :, 2] = start_rcs
-    th = jnp.asarray(theta)
-    weight = _all_weights(problem, th, jnp.asarray(log_floor), win_f, win_b, win_n, 0.0)
-    vals, chi2, _, _ = _local_fits(
-        problem,
-        th,
-        jnp.asarray(log_floor),
-        jnp.asarray(st),
-        win_f,
-        win_b,
-        win_n,
-        wdata,
-        weight,
-        max(8, max_steps // 2),
-        tol,
-    )
-    best = np.array(vals)[np.arange(size), np.argmin(np.asarray(chi2), axis=1)]
-    best[~real] = np.concatenate([theta, log_floor[:, None]], axis=1)[~real]
+    best = np.concatenate([theta, log_floor[:, None]], axis=1)
+    held = _dead(theta)
+    for r in range(int(rounds.max()) + 1):
+        members = np.flatnonzero(rounds == r)
+        held[members] = theta[members]
+        # the model variance with what this round's solves hold (a start's grid RCS can be
+        # a phantom: a target's beam skirt seen 20 deg off, its variance would drown others)
+        weight = _all_weights(
+            problem, jnp.asarray(held), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
+        )
+        idx = np.resize(members, _bucket(members.size))  # padded with repeats
+        vals, chi2, _, _ = _local_fits(
+            problem,
+            jnp.asarray(held),
+            jnp.asarray(log_floor),
+            jnp.asarray(st[idx]),
+            jnp.asarray(idx),
+            win_f,
+            win_b,
+            win_n,
+            wdata,
+            weight,
+            max(8, max_steps // 2),
+            tol,
+        )
+        pick = np.argmin(np.asarray(chi2), axis=1)
+        sol = np.array(vals)[np.arange(idx.size), pick][: members.size]
+        best[members] = sol
+        held[members] = sol[:, :3]
 
     # 3. mismatch variance by moments, new weights, refit every target from its best start
     vals, _, _, weight, _ = _refit(problem, best, win_f, win_b, win_n, wdata, real, max_steps, tol)
@@ -644,7 +788,10 @@ def fit_map(
 
     # 4. prune duplicates, then false starts: two starts that converged to one target share its
     # power, so each one's removal costs little while the other stays; the stronger is kept and
-    # the chi-square test runs with the weaker one gone (testing first dropped both)
+    # the chi-square test runs with the weaker one gone (testing first dropped both). The test
+    # divides the chi-square drop by the window's residual correlation area, as step 6 does
+    # the covariance: A alike neighbouring residuals are one sample, so a structured misfit
+    # (a person's several scatterers, a static return's edge) does not pass as a new target
     unique = _duplicates(best, real, dr)
     pruned = best[:, :3].copy()
     pruned[~unique, 2] = DEAD_RCS_DB
@@ -652,7 +799,8 @@ def fit_map(
     with_t, without = (
         np.asarray(x) for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
     )
-    delta = without - with_t
+    areas = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, unique)
+    delta = (without - with_t) / areas
     keep = _prune(best, delta, unique, min_delta_chi2, dr)
     dropped = pre_dropped + int(real.sum() - keep.sum())
     if not keep.any():
@@ -689,9 +837,7 @@ def fit_map(
         dtype=np.float64,
     )
     # 6. correlated residuals: A neighbouring pixels count as about one independent sample
-    resid = np.asarray(_residual_maps(problem, th, lf, win_f, win_b, win_n, wdata, weight))
-    live_w = np.asarray(weight) > 0
-    area = np.array([correlation_area(np.where(live_w[i], resid[i], np.nan)) for i in range(m)])
+    area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, np.arange(size) < m)[:m]
     cov = np.full((m, PARAMS, PARAMS), np.nan)
     for i in range(m):
         try:
@@ -733,6 +879,7 @@ def fit_map(
         mode=mode,
         dropped=dropped,
         window_name=window,
+        background=static,
     )
 
 
@@ -748,33 +895,66 @@ def _initial_floor(wdata: np.ndarray, mean0: np.ndarray, mode: str) -> np.ndarra
     return out
 
 
-def _initial_grid(problem, theta, log_floor, win_f, win_b, win_n, wdata, weight, real, offsets):
-    """Each target alone on a grid of range offsets and RCS values (no solve).
+def _initial_grid(
+    problem, theta, log_floor, win_f, win_b, win_n, wdata, weight, real, offsets, min_gain, sep
+):
+    """Each start on a grid of range offsets and RCS values (no solve), strongest first.
 
-    Returns, per target, the chi-square of the best RCS at every offset (targets, offsets),
-    that RCS, and how much the best grid point lowers the chi-square against no target: a
-    start a bin or more off sees little of its target at the start itself, so the grid covers
-    the detectors' range errors and the starts are its best points.
+    A start a bin or more off sees little of its target at the start itself, so the grid covers
+    the detectors' range errors and the solves start from its best points. The starts are taken
+    in rounds, as CLEAN takes the brightest source first: each round evaluates the undecided
+    starts with those already accepted held at their best grid points, accepts every one that
+    lowers its window's chi-square most among the undecided within ``sep`` (range m, angle
+    deg) of it, and drops those whose gain is under ``min_gain``. Several detections of one
+    target (a detector splitting its beam-wide response) then become one start and the rest
+    see the target already explained; evaluated alone, each would hold the whole target.
+
+    Returns, per start, the chi-square of the best RCS at every offset (starts, offsets) and
+    that RCS, from the round that accepted it, and that round (-1: dropped).
     """
     grid = np.concatenate([[DEAD_RCS_DB], np.arange(-50.0, 45.0, 5.0)])
-    chi2 = np.asarray(
-        _rcs_grid(
-            problem,
-            jnp.asarray(theta),
-            jnp.asarray(log_floor),
-            jnp.asarray(grid),
-            jnp.asarray(offsets),
-            win_f,
-            win_b,
-            win_n,
-            wdata,
-            weight,
+    size = theta.shape[0]
+    held = _dead(theta)
+    per_offset = np.zeros((size, offsets.size))
+    rcs_at = np.full((size, offsets.size), DEAD_RCS_DB)
+    rounds = np.full(size, -1)
+    undecided = real.copy()
+    r = 0
+    while undecided.any():
+        chi2 = np.asarray(
+            _rcs_grid(
+                problem,
+                jnp.asarray(theta),
+                jnp.asarray(held),
+                jnp.asarray(log_floor),
+                jnp.asarray(grid),
+                jnp.asarray(offsets),
+                win_f,
+                win_b,
+                win_n,
+                wdata,
+                weight,
+            )
+        )  # (starts, offsets, grid)
+        best_rcs = np.argmin(chi2[:, :, 1:], axis=2) + 1
+        po = np.take_along_axis(chi2, best_rcs[:, :, None], axis=2)[:, :, 0]
+        gain = np.where(undecided, chi2[:, 0, 0] - po.min(axis=1), -np.inf)
+        undecided &= gain >= min_gain
+        near = (np.abs(theta[:, None, 0] - theta[None, :, 0]) < sep[0]) & (
+            np.abs(theta[:, None, 1] - theta[None, :, 1]) < sep[1]
         )
-    )  # (targets, offsets, grid)
-    best_rcs = np.argmin(chi2[:, :, 1:], axis=2) + 1
-    per_offset = np.take_along_axis(chi2, best_rcs[:, :, None], axis=2)[:, :, 0]
-    gain = chi2[:, 0, 0] - per_offset.min(axis=1)
-    return per_offset, grid[best_rcs], np.where(real, gain, 0.0)
+        # strongest among its undecided neighbours (ties: the earlier start)
+        rank = np.argsort(np.argsort(-gain, kind="stable"), kind="stable")
+        beaten = near & undecided[None, :] & (rank[None, :] < rank[:, None])
+        take = undecided & ~beaten.any(axis=1)
+        per_offset[take], rcs_at[take] = po[take], grid[best_rcs[take]]
+        best = np.argmin(po, axis=1)
+        held[take, 0] = theta[take, 0] + offsets[best[take]]
+        held[take, 2] = grid[best_rcs[take, best[take]]]
+        rounds[take] = r
+        undecided &= ~take
+        r += 1
+    return per_offset, rcs_at, rounds
 
 
 def _best_offsets(chi2: np.ndarray, k: int, gap: int) -> np.ndarray:
@@ -808,24 +988,42 @@ def _prepare(problem, data, start, f0, b0, hf, hb, window_m, window_deg, mode):
     win_f, win_b, wdata = jnp.asarray(win.frames), jnp.asarray(win.bins), jnp.asarray(win.data)
     real = np.arange(size) < n
     win_n = jnp.asarray(_neighbours(theta, real, window_m, window_deg))
-    mean0 = jax.vmap(
-        lambda f, b, nb: problem.window_model(jnp.asarray(_dead(theta)), 0.0, f, b, nb)[0]
-    )(win_f, win_b, win_n)
+    mean0 = _empty_means(problem, jnp.asarray(_dead(theta)), win_f, win_b, win_n)
     log_floor = _initial_floor(np.asarray(wdata), np.asarray(mean0), mode)
     return theta, log_floor, win, win_f, win_b, win_n, wdata, real
 
 
 @eqx.filter_jit
-def _rcs_grid(problem, theta, log_floor, grid, offsets, win_f, win_b, win_n, data, weight):
-    def one(t, dr, rcs):
-        th = theta.at[:, 2].set(DEAD_RCS_DB).at[t, 2].set(rcs).at[t, 0].add(dr)  # alone
-        mean, _ = problem.window_model(th, log_floor[t], win_f[t], win_b[t], win_n[t])
-        return jnp.sum(((data[t] - mean) * weight[t]) ** 2)
-
-    t_idx = jnp.arange(theta.shape[0])
-    return jax.vmap(lambda t: jax.vmap(lambda d: jax.vmap(lambda g: one(t, d, g))(grid))(offsets))(
-        t_idx
+def _empty_means(problem, dead, win_f, win_b, win_n):
+    """Each window's model mean without targets (leakage, floor and background)."""
+    return jax.vmap(lambda f, b, nb: problem.window_model(dead, 0.0, f, b, nb)[0])(
+        win_f, win_b, win_n
     )
+
+
+@eqx.filter_jit
+def _rcs_grid(problem, theta, held, log_floor, grid, offsets, win_f, win_b, win_n, data, weight):
+    """Chi-square of each start's window at every (range offset, RCS) of the grid, the other
+    starts at ``held`` (the accepted ones at their best points, the rest without power).
+
+    Power is linear in RCS, so each offset's power is computed once at 0 dBsm and scaled."""
+
+    def one(t):
+        f, b, nb = win_f[t], win_b[t], win_n[t]
+        others = problem.window_power(held.at[t, 2].set(DEAD_RCS_DB)[nb], f, b)
+
+        def unit(dr):
+            row = theta[t].at[0].add(dr).at[2].set(0.0)
+            return problem.window_power(row[None], f, b, leakage=False)
+
+        def chi2(u, rcs):
+            mean, _ = problem.from_power(others + 10.0 ** (rcs / 10.0) * u, log_floor[t], b)
+            return jnp.sum(((data[t] - mean) * weight[t]) ** 2)
+
+        units = jax.vmap(unit)(offsets)
+        return jax.vmap(lambda u: jax.vmap(lambda g: chi2(u, g))(grid))(units)
+
+    return jax.vmap(one)(jnp.arange(theta.shape[0]))
 
 
 def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
@@ -839,6 +1037,7 @@ def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
         th,
         lf,
         jnp.asarray(params[:, None, :]),
+        jnp.arange(params.shape[0]),
         win_f,
         win_b,
         win_n,
@@ -848,6 +1047,18 @@ def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
         tol,
     )
     return vals, res, steps, weight, mismatch
+
+
+def _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real) -> np.ndarray:
+    """Each real window's residual correlation area at ``th`` (1 for the others)."""
+    resid = np.asarray(_residual_maps(problem, th, lf, win_f, win_b, win_n, wdata, weight))
+    live = np.asarray(weight) > 0
+    return np.array(
+        [
+            correlation_area(np.where(live[i], resid[i], np.nan)) if real[i] else 1.0
+            for i in range(resid.shape[0])
+        ]
+    )
 
 
 def _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real) -> jax.Array:

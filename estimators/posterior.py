@@ -455,7 +455,7 @@ def sample_posterior(
         raise ValueError("the fit solution carries no windows: fit it with estimators.fit")
     data, n_rx = fitmod.map_data(ds)
     mode = solution.mode
-    problem = fitmod._Problem(radar=radar, mode=mode, window_name=solution.window_name, rx=n_rx)
+    problem = fitmod.make_problem(radar, mode, solution.window_name, n_rx, solution.background)
     size = fitmod._bucket(n)
     params = np.concatenate(
         [

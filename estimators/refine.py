@@ -43,18 +43,20 @@ def detect_refined(
     detections: pd.DataFrame | None = None,
     corner: int | None = None,
     corner_path=None,
+    background: xr.Dataset | None = None,
 ) -> pd.DataFrame:
     """Refine the detections of a map with ``method`` 'fit' or 'posterior'.
 
     ``corner``/``corner_path``: with the posterior, write the corner plot of detection
-    ``corner`` (0-based row of the table) to ``corner_path``.
+    ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
+    site without targets, held in the model (:func:`estimators.fit.fit_map`).
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``
     and ``ess``); a map without targets gives an empty table.
     """
     if method not in ("fit", "posterior"):
         raise ValueError(f"method is {method!r}, expected 'fit' or 'posterior'")
-    sol = fit_map(ds, detections, radar=radar)
+    sol = fit_map(ds, detections, radar=radar, background=background)
     table = sol.to_frame()
     out = pd.DataFrame(
         {

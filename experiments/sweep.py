@@ -79,6 +79,7 @@ import numpy as np
 import pandas as pd
 
 from rotsim import config as cfgmod
+from rotsim import jaxcache
 from rotsim.atomic import atomic_path
 
 __all__ = [
@@ -681,9 +682,9 @@ def _run_dask(batches, record, *, workers: int | None, scheduler: str | None) ->
         )
         client = Client(cluster)
     try:
-        cache = getattr(jax.config, "jax_compilation_cache_dir", None)
+        cache = jaxcache.current()
         if cache:  # the workers share this process's persistent compilation cache
-            client.run(_use_cache, cache)
+            client.run(jaxcache.enable, cache)
         futures = [client.submit(run_batch, b, pure=False) for b in batches]
         for fut in as_completed(futures):
             try:
@@ -699,12 +700,6 @@ def _run_dask(batches, record, *, workers: int | None, scheduler: str | None) ->
         client.close()
         if cluster is not None:
             cluster.close()
-
-
-def _use_cache(path: str) -> None:
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def gather(out: str | Path, points: list[Point]) -> pd.DataFrame:

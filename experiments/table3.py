@@ -1,7 +1,7 @@
 """Table 3 from synthetic data: all 29 cases of Table 2, estimated and scored as the paper did.
 
-    rotsim table3 --out DIR [--method morph|cfar] [--input figure|map] [--cases a b ...]
-                  [--seed S] [--text-car] [--frames N]
+    rotsim table3 --out DIR [--method morph|cfar|fit|posterior] [--input figure|map]
+                  [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
@@ -12,6 +12,11 @@ Each case is simulated with all four receivers in ``reference`` mode; its key is
 cases run with it. With ``--input figure`` (default) every receiver's map is rendered as the
 authors' figures (dB, parula, axes, colour bar) and the image pipeline runs on the four renders,
 as the paper did; ``--input map`` runs on the numeric maps.
+
+``--background`` also simulates each case's site without its targets (the same key: the same
+ground clutter and bright static returns; noise from ``fold_in(case key, BACKGROUND_TAG)``),
+as a user records an empty-scene sweep before the trial; CFAR subtracts it and the fit and the
+posterior hold it in their model. The paper's morphological method has no such step.
 
 Table 2 is followed by default (113 targets). ``--text-car`` adds the car of Section 3's text to
 case a (0 deg, 19 m), which Table 2 lacks; with it the paper's "18 zero-angle targets" holds.
@@ -30,7 +35,7 @@ import pandas as pd
 
 from estimators.fit import INTERVAL_COLUMNS
 from experiments import metrics
-from rotsim import maps, signal
+from rotsim import jaxcache, maps, signal
 from rotsim.atomic import atomic_path, write_text
 from rotsim.pipeline import truth
 from rotsim.render import plot_extents, render_figure
@@ -64,6 +69,7 @@ METHODS = ("morph", "cfar", "fit", "posterior")
 ESTIMATE_TAG = (
     0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
 )
+BACKGROUND_TAG = 0xB6  # the empty-site sweep's noise key: fold_in(case key, tag)
 # what fit and posterior add to targets.csv: SDs and 90% intervals, and the fit's verdict
 UNCERTAINTY_COLUMNS = (*INTERVAL_COLUMNS, "fit_ok")
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
@@ -80,25 +86,40 @@ def case_scene(case: str, *, text_car: bool = False, frames: int | None = None) 
     return parse_scene(data, source=f"table2:{case}")
 
 
-def simulate_case(scene: Scene, key: jax.Array):
+def simulate_case(scene: Scene, key: jax.Array, *, empty: bool = False):
+    """The case's map; ``empty``: the same site without its targets, with fresh noise."""
     cfg = scene.radar.config
     scat = scene_scatterers(list(scene.targets))
-    return maps.range_angle_map(signal.simulate(scene.radar, scat, key), cfg, mode="reference")
+    if empty:
+        noise = jax.random.fold_in(key, BACKGROUND_TAG)
+        sweep = signal.simulate(scene.radar, signal.silenced(scat), key, noise_key=noise)
+    else:
+        sweep = signal.simulate(scene.radar, scat, key)
+    return maps.range_angle_map(sweep, cfg, mode="reference")
 
 
 def estimate(
-    ds, *, method: str, source: str, workdir: Path, key: jax.Array | None = None
+    ds,
+    *,
+    method: str,
+    source: str,
+    workdir: Path,
+    key: jax.Array | None = None,
+    background=None,
 ) -> pd.DataFrame:
     """Detections of one map: morph on renders or the numeric map, CFAR on the map, or the
-    fit / posterior (:mod:`estimators.refine`) on the map."""
+    fit / posterior (:mod:`estimators.refine`) on the map; ``background`` (CFAR, fit and
+    posterior): the map of the site without targets."""
     if method == "cfar":
         from estimators.cfar import detect_cfar
 
-        return detect_cfar(ds)
+        return detect_cfar(ds, background=background)
     if method in ("fit", "posterior"):
         from estimators.refine import detect_refined
 
-        return detect_refined(ds, method=method, key=key)
+        return detect_refined(ds, method=method, key=key, background=background)
+    if background is not None:
+        raise ValueError("the morphological method has no background step: drop --background")
     from estimators.morph import detect_image, detect_map
 
     if source == "map":
@@ -124,6 +145,7 @@ def score_case(
     source: str,
     text_car: bool,
     frames: int | None,
+    background: bool = False,
 ) -> tuple[list[dict], dict]:
     """Simulate, estimate and match one case: its targets.csv rows and its cases.csv row.
 
@@ -132,6 +154,7 @@ def score_case(
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
     ds = simulate_case(scene, key)
+    empty = simulate_case(scene, key, empty=True) if background else None
     with tempfile.TemporaryDirectory() as tmp:
         det = estimate(
             ds,
@@ -139,6 +162,7 @@ def score_case(
             source=source,
             workdir=Path(tmp),
             key=jax.random.fold_in(key, ESTIMATE_TAG),
+            background=empty,
         )
     t = truth(scene)
     truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
@@ -194,6 +218,7 @@ def run(
     frames: int | None = None,
     progress: bool = True,
     workers: int = 1,
+    background: bool = False,
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary."""
     if method not in METHODS:
@@ -202,6 +227,8 @@ def run(
         raise ValueError(f"input is {source!r}, expected 'figure' or 'map'")
     if method in ("fit", "posterior") and source != "map":
         raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
+    if background and method == "morph":
+        raise ValueError("--background: the morphological method has no background step")
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:
@@ -212,7 +239,8 @@ def run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
-        (case, all_cases.index(case), seed, method, source, text_car, frames) for case in chosen
+        (case, all_cases.index(case), seed, method, source, text_car, frames, background)
+        for case in chosen
     ]
     rows, per_case = [], []
     from tqdm import tqdm
@@ -231,7 +259,13 @@ def run(
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        # the workers share this process's compilation cache
+        with ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=jaxcache.share,
+            initargs=(jaxcache.current(),),
+        ) as pool:
             futures = [pool.submit(score_case, *job) for job in jobs]
             for f in futures:
                 f.add_done_callback(lambda _: bar.update())
@@ -248,6 +282,7 @@ def run(
         source=source,
         seed=seed,
         text_car=text_car,
+        background=background,
     )
 
 
@@ -335,7 +370,8 @@ def interval_coverage(df: pd.DataFrame) -> dict | None:
 def report(summary: dict, t3: pd.DataFrame) -> str:
     lines = [
         f"Table 3, {summary['method']} on {summary['source']}s, seed {summary['seed']}"
-        + (" (with Section 3's extra car in case a)" if summary["text_car"] else " (Table 2)"),
+        + (" (with Section 3's extra car in case a)" if summary["text_car"] else " (Table 2)")
+        + (", empty-site background held" if summary.get("background") else ""),
         f"targets {summary['targets']}, matched {summary['matched']} "
         f"(detection rate {summary['detection_rate']:.3f}), false alarms {summary['false_alarms']} "
         f"({summary['false_alarms_per_case']:.2f} per case), GOSPA {summary['gospa_total']:.2f}; "

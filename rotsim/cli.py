@@ -20,17 +20,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+from rotsim import jaxcache
 from rotsim.config import ConfigError
-
-
-def _enable_cache() -> None:
-    import jax
-
-    path = os.environ.get("ROTSIM_JAX_CACHE", str(Path.home() / ".cache" / "rotsim" / "jax"))
-    Path(path).mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def _positive(text: str) -> int:
@@ -158,6 +149,12 @@ def _parser() -> argparse.ArgumentParser:
         help="cases simulated in parallel processes (default: CPU cores, at most 8; "
         "the table does not depend on it)",
     )
+    t.add_argument(
+        "--background",
+        action="store_true",
+        help="also simulate each site without its targets (an empty-scene sweep): CFAR "
+        "subtracts it, the fit and the posterior hold it in their model (not with morph)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     w = sub.add_parser(
@@ -228,6 +225,7 @@ def _table3(args: argparse.Namespace) -> int:
         frames=args.frames,
         progress=not args.quiet,
         workers=args.workers,
+        background=args.background,
     )
     return 0
 
@@ -359,7 +357,7 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    _enable_cache()
+    jaxcache.enable()
     try:
         commands = {
             "simulate": _simulate,

@@ -270,7 +270,7 @@ def expected_map(
     )
 
 
-def _map_bins(cfg: RadarConfig, mode: str, bins: Array | None) -> tuple[Array, Array]:
+def map_bins(cfg: RadarConfig, mode: str, bins: Array | None) -> tuple[Array, Array]:
     """The mode's map indices and the FFT bins they hold (reference and magnitude keep true
     bins 1 .. keep)."""
     keep = min(maps.REFERENCE_KEEP, cfg.samples)
@@ -323,7 +323,7 @@ def scatterer_power(
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
-    _, fft_bins = _map_bins(cfg, mode, bins)
+    _, fft_bins = map_bins(cfg, mode, bins)
     times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     e = echomod.echoes(cfg, radar.beam, scat, times)
     amp = e.amplitude if power_factor is None else e.amplitude * jnp.sqrt(power_factor)
@@ -348,7 +348,7 @@ def map_from_power(
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
-    index, _ = _map_bins(cfg, mode, bins)
+    index, _ = map_bins(cfg, mode, bins)
     sigma2 = floor_scale * noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
     chirps = cfg.chirps
     if mode == "calibrated":
@@ -365,6 +365,47 @@ def map_from_power(
     return ExpectedMap(mean=jnp.where(zero, 0.0, m1), variance=jnp.where(zero, 0.0, var))
 
 
+def power_from_map(
+    radar: Radar,
+    values: Float[Array, "frames bins"],
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    floor_scale: Array | float = 1.0,
+    bins: Array | None = None,
+) -> Float[Array, "frames bins"]:
+    """The inverse of :func:`map_from_power`: the signal power ``E|s|^2`` per pixel (FFT
+    counts^2, leakage included) whose expected map value is ``values``.
+
+    A measured map of the empty scene gives the site's static returns this way (ground clutter,
+    walls, poles), which a fit then holds in its model (:func:`estimators.fit.fit_map`'s
+    ``background``). Reference and magnitude maps invert the Rice mean (bisection: it rises
+    monotonically from ``sqrt(pi sigma^2) / 2`` at no signal, and ``E|s + n| >= |s|`` bounds
+    the power by ``values^2``); calibrated maps subtract the noise power. Pixels at or below
+    the noise's own mean, and the zeroed bins, get zero power.
+    """
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    values = jnp.asarray(values)
+    sigma2 = floor_scale * noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
+    sigma2 = jnp.broadcast_to(sigma2, values.shape)
+    if mode == "calibrated":
+        norm = float(np.sum(maps.window(win, cfg.samples))) ** 2
+        return jnp.maximum(values * norm - sigma2, 0.0)
+    m = values * leakage_peak(radar) if mode == "reference" else values
+
+    def halve(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        low = rice_mean(mid, sigma2) < m
+        return jnp.where(low, mid, lo), jnp.where(low, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, 64, halve, (jnp.zeros_like(m), m * m))
+    return jnp.where(m > rice_mean(jnp.zeros_like(m), sigma2), 0.5 * (lo + hi), 0.0)
+
+
 def noise_power_per_bin(
     radar: Radar, *, mode: str = "reference", window_name: str = "hann", bins: Array | None = None
 ) -> Float[Array, " bins"]:
@@ -372,7 +413,7 @@ def noise_power_per_bin(
     floor of :func:`rotsim.signal.noise_floor` times the window's energy."""
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
-    _, fft_bins = _map_bins(cfg, mode, bins)
+    _, fft_bins = map_bins(cfg, mode, bins)
     wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
     return wsum2 * noise_floor(radar)[fft_bins]
 

@@ -449,6 +449,13 @@ def check_scene(radar: Radar, scat: Scatterers) -> None:
     cfgmod.check_ranges(cfg, np.asarray(slant), what="scatterer")
 
 
+def silenced(scat: Scatterers) -> Scatterers:
+    """``scat`` with no echo (RCS zero): simulated with the scene's key and another noise key
+    (:func:`simulate`), the site's empty-scene background sweep."""
+    zero = jnp.zeros_like(scat.rcs_m2)
+    return eqx.tree_at(lambda s: (s.rcs_m2, s.spec_m2), scat, (zero, zero))
+
+
 def simulate(
     radar: Radar,
     scat: Scatterers,
@@ -457,18 +464,26 @@ def simulate(
     chunk: int = 25,
     adc: bool = True,
     frames: int | None = None,
+    noise_key: PRNGKeyArray | None = None,
 ) -> Iterator[tuple[int, np.ndarray]]:
     """Stream the IF of a whole sweep: yields ``(start_frame, complex64 (n, chirps, rx, samples))``.
 
     Memory stays bounded by ``chunk`` frames; ``frames`` limits the sweep to its first frames.
+    ``noise_key`` (default ``key``) draws the receiver noise apart from the scene: the same
+    ``key`` with another ``noise_key`` is a second sweep of the same site (its ground clutter
+    and bright static returns, the targets' Swerling draws) with fresh noise, and a sweep
+    without targets is then the site's empty-scene background.
     """
     check_scene(radar, scat)
     total = radar.config.frames if frames is None else frames
     if chunk < 1:
         raise ValueError(f"chunk must be >= 1; got {chunk}")
     draws = draw_sweep(radar, scat, key)
+    nkey = key if noise_key is None else noise_key
     for start in range(0, total, chunk):
         stop = min(start + chunk, total)
         # dispatch every frame first, then gather: JAX runs them back to back asynchronously
-        parts = [simulate_frame(radar, draws, key, jnp.asarray(f), adc) for f in range(start, stop)]
+        parts = [
+            simulate_frame(radar, draws, nkey, jnp.asarray(f), adc) for f in range(start, stop)
+        ]
         yield start, np.stack([np.asarray(p) for p in parts])

@@ -280,7 +280,7 @@ def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     env["ROTSIM_JAX_CACHE"] = compilation_cache
     code = (
-        "from rotsim.cli import _enable_cache; from experiments import sweep; _enable_cache(); "
+        "from rotsim import jaxcache; from experiments import sweep; jaxcache.enable(); "
         f"sweep.run({str(grid)!r}, {str(target)!r}, workers=2, progress=False)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)

@@ -51,6 +51,23 @@ def test_rice_mean_against_rayleigh_and_monte_carlo():
     assert big == pytest.approx(np.sqrt(1e8 + sigma2 / 2), rel=1e-6)  # float32
 
 
+@pytest.mark.parametrize("mode", ["reference", "magnitude", "calibrated"])
+def test_power_from_map_inverts_map_from_power(mode, x64):
+    """Signal powers from far under to far over the noise come back from their expected map;
+    values at or under the noise's own mean give no power."""
+    radar = signal.Radar(config=RadarConfig(frames=6, fov_deg=5.0))
+    sigma2 = expected.noise_power_per_bin(radar, mode=mode)
+    bins = sigma2.shape[0]
+    ratio = jnp.logspace(-3.0, 4.0, 6 * bins).reshape(6, bins)  # signal / noise power
+    power = ratio * sigma2[None, :]
+    mean = expected.map_from_power(radar, power, mode=mode).mean
+    back = expected.power_from_map(radar, mean, mode=mode)
+    live = mean > 0  # reference and magnitude maps zero their first bins
+    np.testing.assert_allclose(np.asarray(back)[live], np.asarray(power)[live], rtol=1e-9)
+    noise_only = expected.map_from_power(radar, 0.0 * power, mode=mode).mean
+    assert float(jnp.max(expected.power_from_map(radar, 0.999 * noise_only, mode=mode))) == 0.0
+
+
 def test_map_targets_shapes_are_checked():
     with pytest.raises(ValueError, match="angle_deg has shape"):
         expected.MapTargets(range_m=[5.0, 6.0], angle_deg=[1.0, 2.0, 3.0], rcs_dbsm=0.0)

@@ -148,3 +148,75 @@ def test_no_detections_give_an_empty_table_and_bad_options_name_themselves():
     bad.attrs["config"] = "{}"
     with pytest.raises(ValueError, match="carries no radar configuration"):
         fit.fit_map(bad, np.zeros((1, 2)))
+
+
+def test_starts_21_deg_apart_on_one_target_keep_it():
+    """A detector can split one target's beam-wide response into detections 20 deg apart:
+    their windows share pixels, and evaluated alone each start held the whole target (the far
+    one through its beam skirt, at a phantom RCS), so both wandered off (seen on Table 2
+    case e: the drone at 5 m lost). Starts taken strongest first keep it, and drop the other."""
+    ds, radar = model_map(seed=11)
+    skirt = TRUTH[1:2, :2] + np.array([[0.05, -21.0]])
+    starts = to_labels(ds, np.concatenate([TRUTH[:, :2], skirt]))
+    sol = fit.fit_map(ds, pd.DataFrame(starts, columns=["range_m", "angle_deg"]), radar=radar)
+    assert sol.count == 4 and sol.dropped == 1
+    got = np.stack([sol.range_m, sol.angle_deg], 1)[np.argsort(sol.range_m)]
+    want = TRUTH[np.argsort(TRUTH[:, 0]), :2]
+    np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.05)
+    np.testing.assert_array_less(np.abs(got[:, 1] - want[:, 1]), 2.0)
+
+
+def _site(key, empty: bool):
+    """An IF-simulated reference map of two persons-sized point targets among ground clutter
+    and bright static returns, or of the same site without them (fresh noise)."""
+    from rotsim import maps, signal
+    from rotsim.targets import PointTarget, scene_scatterers
+
+    clutter = signal.Clutter(bright=24, bright_min_m=5.0, bright_max_m=14.0)
+    radar = Radar(config=CFG, clutter=clutter)
+    scat = scene_scatterers(
+        [
+            PointTarget(8.05, 20.0, rcs_dbsm=-5.0, height_m=1.0),
+            PointTarget(11.1, 50.0, rcs_dbsm=0.0, height_m=1.0),
+        ]
+    )
+    if empty:
+        sweep = signal.simulate(radar, signal.silenced(scat), key, noise_key=jax.random.key(99))
+    else:
+        sweep = signal.simulate(radar, scat, key)
+    return maps.range_angle_map(sweep, CFG, mode="reference"), radar
+
+
+def test_a_background_map_holds_the_static_returns_and_keeps_the_targets():
+    """With the site's empty-scene map in the model, the fit reports the two targets and no
+    static return; without it, the bright returns are fitted as targets."""
+    key = jax.random.key(5)
+    ds, radar = _site(key, empty=False)
+    empty, _ = _site(key, empty=True)
+    want = np.array([[8.05, 20.0], [11.1, 50.0]])
+    plain = fit.fit_map(ds, radar=radar)
+    held = fit.fit_map(ds, radar=radar, background=empty)
+    got = np.stack([held.range_m, held.angle_deg], 1)[np.argsort(held.range_m)]
+    assert plain.count > 2  # the static returns, seen as targets
+    assert held.count == 2 and held.fit_ok.all()
+    slant = np.hypot(want[:, 0], 1.0 - float(CFG.height_m))  # targets at 1 m
+    np.testing.assert_array_less(np.abs(got[:, 0] - slant), 0.1)
+    np.testing.assert_array_less(np.abs(got[:, 1] - want[:, 1]), 2.0)
+
+
+def test_a_background_from_another_sweep_is_refused_naming_what_differs():
+    ds, radar = model_map(seed=1)
+    other = expected.sample_map(
+        Radar(config=RadarConfig(frames=160, fov_deg=72.0, chirps=32)),
+        expected.MapTargets(range_m=8.0, angle_deg=10.0, rcs_dbsm=0.0),
+        jax.random.key(2),
+    )
+    with pytest.raises(ValueError, match="chirps differ"):
+        fit.site_background(ds, other)
+    with pytest.raises(ValueError, match="'calibrated' map, expected 'reference'"):
+        fit.site_background(ds, ds.assign_attrs(mode="calibrated"))
+    shifted = ds.assign_coords(angle_deg=ds["angle_deg"] + 1.0)
+    with pytest.raises(ValueError, match="angle_deg axis"):
+        fit.site_background(ds, shifted)
+    with pytest.raises(TypeError, match="background must be an xarray.Dataset"):
+        fit.fit_map(ds, [[8.0, 15.0]], radar=radar, background=np.zeros((160, 138)))

@@ -108,6 +108,33 @@ def test_same_seed_same_bits_for_any_chunk_size():
     assert not np.array_equal(runs[0], point_if(radar, targets, seed=6, adc=True, chunk=7))
 
 
+def test_a_noise_key_redraws_the_noise_and_keeps_the_site():
+    """The same key with another noise key: the same clutter, bright returns and targets, other
+    noise; the difference of two such sweeps is noise alone, of twice the noise's variance.
+    ``silenced`` scatterers leave the site without its targets."""
+    cfg = RadarConfig(frames=4, chirps=8)
+    radar = signal.Radar(config=cfg, beam=quiet_radar(cfg).beam, leakage=quiet_radar(cfg).leakage)
+    scat = scene_scatterers([PointTarget(9.0, 20.0, rcs_dbsm=40.0)])
+    key = jax.random.key(3)
+
+    def sweep(s, noise_key=None):
+        return np.concatenate([x for _, x in signal.simulate(radar, s, key, noise_key=noise_key)])
+
+    assert np.array_equal(sweep(scat), sweep(scat, noise_key=key))
+    a, b = sweep(scat, jax.random.key(1)), sweep(scat, jax.random.key(2))
+    # E|x|^2 of one sample: the floor's mean over the bins, and the ADC's rounding (1/12 per
+    # part); 32,768 complex samples put the SD of the ratio near 0.6%
+    per_sample = float(np.mean(signal.noise_floor(radar))) + 2.0 / 12.0
+    ratio = np.mean(np.abs(a - b) ** 2) / (2.0 * per_sample)
+    assert abs(ratio - 1.0) < 0.03, ratio
+    k = int(round(9.0 / float(c.range_bin(cfg))))
+    fa, fb = (np.fft.fft(x, axis=-1)[..., k - 1 : k + 2] for x in (a, b))
+    assert np.mean(np.abs(fa - fb) ** 2) < 0.05 * np.mean(np.abs(fa) ** 2)  # target in both
+    empty = sweep(signal.silenced(scat), jax.random.key(1))
+    spectrum = np.abs(np.fft.fft(a - empty, axis=-1)).mean(axis=(0, 1, 2))
+    assert abs(int(np.argmax(spectrum)) - k) <= 1  # a less the empty site: the target
+
+
 def test_doppler_phase_step_across_chirps():
     # the paper's slow rotor (5.6 deg/s): the arm's own motion adds < 1e-6 rad per chirp
     radar = quiet_radar(RadarConfig(chirps=8))

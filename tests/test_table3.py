@@ -68,6 +68,12 @@ def test_same_seed_same_table_for_any_worker_count(tmp_path):
     assert (tmp_path / "c" / "cases.csv").read_text() != (tmp_path / "a" / "cases.csv").read_text()
 
 
+def test_background_is_refused_for_the_morphological_method(tmp_path):
+    with pytest.raises(ValueError, match="morphological method has no background step"):
+        run(tmp_path / "out", method="morph", cases=["a"], background=True, progress=False)
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
 def test_bad_worker_count(tmp_path):
     with pytest.raises(ValueError, match="workers is 0"):
         run(tmp_path, cases=["aa"], workers=0, progress=False)

@@ -123,6 +123,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="N",
         help="with --method posterior: a corner plot of detection N (0-based) beside the CSV",
     )
+    e.add_argument(
+        "--background",
+        type=Path,
+        metavar="EMPTY.nc",
+        help="a map of the same site without targets, same sweep: CFAR subtracts it, the fit "
+        "and the posterior hold its static returns in their model",
+    )
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
@@ -205,6 +212,7 @@ def _estimate(args: argparse.Namespace) -> int:
         known_count=args.known_count,
         value_range=args.value_range,
         corner=args.corner,
+        background=args.background,
     )
     for name, path in paths.items():
         print(f"{name}: {path}")

@@ -18,8 +18,10 @@ high-pass response is :func:`rotsim.config.if_response`, and the floor is
 - ``reference`` divides by the per-chirp maximum, which the Tx-to-Rx leakage sets: the model
   uses the leakage tone's own peak.
 
-Static ground clutter and bright returns are random draws of the simulator; the model has none.
-A fit accounts for them with its free floor and model-mismatch variance.
+Static ground clutter and bright returns are random draws of the simulator; the model has none
+of its own. A fit accounts for them with its free floor and model-mismatch variance or, given a
+map of the empty site, holds them as measured: :func:`power_from_map` turns that map into
+signal power per pixel, added to the targets' (:func:`estimators.fit.site_background`).
 """
 
 from __future__ import annotations

@@ -260,6 +260,7 @@ def estimate_file(
     known_count: int | None = None,
     value_range: Sequence[float] | None = None,
     corner: int | None = None,
+    background: str | os.PathLike[str] | None = None,
 ) -> dict[str, Path]:
     """Detect targets on a map.nc or a figure image; write detections.csv and a PNG beside it.
 
@@ -268,8 +269,10 @@ def estimate_file(
     fit and the posterior are the physics model's (:mod:`estimators.refine`); on an image, whose
     processing that model does not know, the local model of :mod:`estimators.local_fit` about
     the morphological detections (the default beam's HPBW fixed). ``corner``: with the
-    posterior, also write a corner plot of that detection (0-based) beside the table. A map
-    without targets yields an empty table, not an error.
+    posterior, also write a corner plot of that detection (0-based) beside the table.
+    ``background``: a map.nc of the same site without targets, made with the same sweep (an
+    empty-scene recording): CFAR subtracts it, the fit and the posterior hold it in their model
+    (:func:`estimators.fit.fit_map`). A map without targets yields an empty table, not an error.
     """
     from rotsim.dataset import load_map
 
@@ -286,6 +289,14 @@ def estimate_file(
             f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
             "corner plot yet"
         )
+    empty = None
+    if background is not None:
+        if suffix != ".nc" or method == "morph":
+            raise ValueError(
+                "--background is for maps (.nc) with --method cfar, fit or posterior "
+                f"(got {src.name} with --method {method}): the paper's method has no such step"
+            )
+        empty = load_map(background)
     paths: dict[str, Path] = {}
     if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior") and value_range is None:
         raise ValueError(
@@ -332,13 +343,15 @@ def estimate_file(
             corner_png = (
                 out.with_name(f"{out.stem}_corner{corner}.png") if corner is not None else None
             )
-            det = detect_refined(ds, method=method, corner=corner, corner_path=corner_png)
+            det = detect_refined(
+                ds, method=method, corner=corner, corner_path=corner_png, background=empty
+            )
             if corner_png is not None:
                 paths["corner"] = corner_png
         else:
             from estimators.cfar import detect_cfar
 
-            det = detect_cfar(ds)
+            det = detect_cfar(ds, background=empty)
     else:
         raise ValueError(
             f"input {src.name!r} has suffix {suffix!r}: expected a map (.nc) or an image "

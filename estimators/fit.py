@@ -755,13 +755,17 @@ def fit_map(
     held = _dead(theta)
     for r in range(int(rounds.max()) + 1):
         members = np.flatnonzero(rounds == r)
+        if members.size == 0:
+            continue
         held[members] = theta[members]
         # the model variance with what this round's solves hold (a start's grid RCS can be
         # a phantom: a target's beam skirt seen 20 deg off, its variance would drown others)
         weight = _all_weights(
             problem, jnp.asarray(held), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
         )
-        idx = np.resize(members, _bucket(members.size))  # padded with repeats
+        # padded with repeats to every slot: one compiled shape for all rounds (compiling the
+        # solver again for each round's count cost more than the repeated solves)
+        idx = np.resize(members, size)
         vals, chi2, _, _ = _local_fits(
             problem,
             jnp.asarray(held),

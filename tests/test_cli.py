@@ -100,12 +100,15 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     args = ["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--corner", "0"]
     assert main([*args, "--out", str(tmp_path / "y.csv")]) == 2
     assert "--corner needs --method posterior" in capsys.readouterr().err
-    # a background of the same scene (another noise draw): every target is static, none left
+    # a background of the same scene (another noise draw): every target is static, and CFAR
+    # on the map less it finds none of them (the fit's background: tests/test_fit.py)
     still, _ = model_map(seed=32)
     save_map(still, tmp_path / "empty.nc")
     args = ["estimate", str(tmp_path / "m.nc"), "--background", str(tmp_path / "empty.nc")]
-    assert main([*args, "--method", "fit", "--out", str(tmp_path / "bg.csv")]) == 0
-    assert len(pd.read_csv(tmp_path / "bg.csv")) == 0
+    assert main([*args, "--method", "cfar", "--out", str(tmp_path / "bg.csv")]) == 0
+    bg = pd.read_csv(tmp_path / "bg.csv")
+    for r, a, _ in TRUTH:
+        assert not ((abs(bg["range_m"] - r) < 0.3) & (abs(bg["angle_deg"] - a) < 3.0)).any()
     assert main([*args, "--method", "morph", "--out", str(tmp_path / "z.csv")]) == 2
     assert "the paper's method has no such step" in capsys.readouterr().err
     assert not (tmp_path / "z.csv").exists()

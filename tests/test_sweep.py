@@ -263,6 +263,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_points(local_run, tm
     pd.testing.assert_frame_equal(_table(tmp_path / "out"), _table(out))
 
 
+@pytest.mark.slow  # 70 s on 2 cores: the default run must stay under 10 minutes
 def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
     local_run, tmp_path, compilation_cache
 ):

@@ -320,17 +320,21 @@ class _Problem(eqx.Module):
         return jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0) + mismatch), 0.0)
 
 
-def make_problem(radar, mode, window_name, rx, background: Background | None) -> _Problem:
-    """The misfit's fixed pieces, with the static ``background`` when there is one."""
+def make_problem(
+    radar, mode, window_name, rx, background: Background | None, shape: tuple[int, int]
+) -> _Problem:
+    """The misfit's fixed pieces for a map of ``shape`` (angle, range), with the static
+    ``background`` when there is one; without, a background of zeros: one pytree structure,
+    so a fit with and one without a background share their compiled solvers."""
     if background is None:
-        return _Problem(radar=radar, mode=mode, window_name=window_name, rx=rx)
+        background = Background(np.zeros(shape, np.float32), np.zeros(shape, np.float32))
     return _Problem(
         radar=radar,
         mode=mode,
         window_name=window_name,
         rx=rx,
-        background=jnp.asarray(background.power),
-        background_var=jnp.asarray(background.variance),
+        background=jnp.asarray(background.power, jnp.float32),
+        background_var=jnp.asarray(background.variance, jnp.float32),
     )
 
 
@@ -643,7 +647,7 @@ def fit_map(
     ).reshape(-1, 2)
     window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
     static = None if background is None else site_background(ds, background, radar=radar)
-    problem = make_problem(radar, mode, window, n_rx, static)
+    problem = make_problem(radar, mode, window, n_rx, static, data.shape)
     empty = FitSolution(
         *(np.zeros(0) for _ in range(4)),
         covariance=np.zeros((0, PARAMS, PARAMS)),

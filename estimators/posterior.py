@@ -455,7 +455,9 @@ def sample_posterior(
         raise ValueError("the fit solution carries no windows: fit it with estimators.fit")
     data, n_rx = fitmod.map_data(ds)
     mode = solution.mode
-    problem = fitmod.make_problem(radar, mode, solution.window_name, n_rx, solution.background)
+    problem = fitmod.make_problem(
+        radar, mode, solution.window_name, n_rx, solution.background, data.shape
+    )
     size = fitmod._bucket(n)
     params = np.concatenate(
         [

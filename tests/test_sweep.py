@@ -192,6 +192,7 @@ def test_two_dask_workers_give_the_same_table_as_the_local_run(local_run, tmp_pa
     pd.testing.assert_frame_equal(_table(tmp_path / "dask"), _table(out))
 
 
+@pytest.mark.slow  # 17 s; the 2-worker LocalCluster test runs the same comparison by default
 def test_a_running_scheduler_gives_the_same_table(local_run, tmp_path):
     from dask.distributed import LocalCluster
 

@@ -267,17 +267,16 @@ class _Problem(eqx.Module):
     window_name: str = eqx.field(static=True)
     rx: int = eqx.field(static=True)
     # the site's static returns (signal power per pixel of the whole map, leakage apart) and
-    # the variance the background map's own noise adds to the model there (see Background)
-    background: jax.Array | None = None
-    background_var: jax.Array | None = None
+    # the variance the background map's own noise adds to the model there (see Background;
+    # zeros without one: make_problem)
+    background: jax.Array
+    background_var: jax.Array
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
         ``nb`` (the window's own target and its nearest neighbours)."""
         mean, var = self.from_power(self.window_power(theta[nb], frames, bins), log_floor, bins)
-        if self.background_var is not None:
-            var = var + self.background_var[frames[:, None], bins[None, :]]
-        return mean, var
+        return mean, var + self.background_var[frames[:, None], bins[None, :]]
 
     def window_power(self, theta, frames, bins, leakage=True):
         """Signal power of targets ``theta`` (rows of range, angle, RCS) in one window, with
@@ -291,7 +290,7 @@ class _Problem(eqx.Module):
             bins=bins,
             leakage=leakage,
         )
-        if leakage and self.background is not None:
+        if leakage:
             power = power + self.background[frames[:, None], bins[None, :]]
         return power
 

@@ -26,6 +26,8 @@ signal power per pixel, added to the targets' (:func:`estimators.fit.site_backgr
 
 from __future__ import annotations
 
+from functools import partial
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -149,8 +151,34 @@ def rice_mean(nu2: Array, sigma2: Array) -> Array:
     ``sigma sqrt(pi)/2 L_{1/2}(-nu2/sigma2)``, the Laguerre function written with the scaled
     Bessel functions so it stays finite for strong signals (it tends to ``sqrt(nu2)``).
     """
+    return _rice_mean(jnp.asarray(nu2, dtype=float), jnp.asarray(sigma2, dtype=float))
+
+
+def _rice_parts(nu2: Array, sigma2: Array) -> tuple[Array, Array, Array]:
     a = 0.5 * nu2 / sigma2
-    return 0.5 * jnp.sqrt(jnp.pi * sigma2) * ((1.0 + 2.0 * a) * i0e(a) + 2.0 * a * i1e(a))
+    b0, b1 = i0e(a), i1e(a)
+    # F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and its derivative, which is i0e(a) + i1e(a)
+    return a, (1.0 + 2.0 * a) * b0 + 2.0 * a * b1, b0 + b1
+
+
+@jax.custom_jvp
+def _rice_mean(nu2: Array, sigma2: Array) -> Array:
+    _, f, _ = _rice_parts(nu2, sigma2)
+    return 0.5 * jnp.sqrt(jnp.pi * sigma2) * f
+
+
+@_rice_mean.defjvp
+def _rice_mean_jvp(primals, tangents):
+    # written out: the derivative reuses the two Bessel values, where autodiff of i0e and i1e
+    # evaluated their series again
+    nu2, sigma2 = primals
+    dnu2, dsigma2 = tangents
+    a, f, df = _rice_parts(nu2, sigma2)
+    root = jnp.sqrt(jnp.pi * sigma2)
+    out = 0.5 * root * f
+    d_nu2 = 0.25 * root * df / sigma2
+    d_sigma2 = 0.5 * (jnp.pi / root) * (0.5 * f - a * df)
+    return out, d_nu2 * dnu2 + d_sigma2 * dsigma2
 
 
 class ExpectedMap(eqx.Module):
@@ -169,6 +197,10 @@ def _frame_times(cfg: RadarConfig) -> Array:
     )
 
 
+# |x| under which the rectangular kernel is its Taylor series (see window_gain2)
+_NEAR = 1e-3
+
+
 def window_gain2(name: str, n: int, nu: Array) -> Array:
     """``|window_transform(name, n, nu)|^2``; for the rectangular window without complex maths."""
     if name == "rect":
@@ -177,12 +209,66 @@ def window_gain2(name: str, n: int, nu: Array) -> Array:
         # wider switch would make a step that finite differences and the fit feel)
         xr = nu - n * jnp.round(nu / n)
         den = jnp.sin(jnp.pi * xr / n)
-        near = jnp.abs(xr) < 1e-3
+        near = jnp.abs(xr) < _NEAR
         ratio = jnp.sin(jnp.pi * xr) ** 2 / jnp.where(near, 1.0, den * den)
         taylor = n * n * (1.0 - (jnp.pi**2 / 3.0) * (1.0 - 1.0 / n**2) * xr * xr)
         return jnp.where(near, taylor, ratio)
     w = window_transform(name, n, nu)
     return w.real**2 + w.imag**2
+
+
+def _rect_parts(nu: Array, bins: Array, n: int) -> tuple[Array, ...]:
+    """The rectangular kernel of tones at ``nu`` (..., k) in ``bins``, with no transcendental
+    function on the (..., k, bins) grid: with ``nu = m + f`` (m the nearest integer) and
+    ``x = nu - bin = j + f``, ``sin^2(pi x) = sin^2(pi f)`` and ``sin(pi x / n)`` is
+    ``sin(pi j / n) cos(pi f / n) + cos(pi j / n) sin(pi f / n)``, whose ``j`` terms are
+    products of per-tone and per-bin sines. ``j = 0`` (mod n) is set exactly, so the peak keeps
+    full precision. Returns the gain, its derivative in ``nu`` and the per-tone factors."""
+    m = jnp.round(nu)
+    f = nu - m
+    pf = jnp.pi * f
+    sm, cm = jnp.sin(jnp.pi * m / n)[..., None], jnp.cos(jnp.pi * m / n)[..., None]
+    pb = jnp.pi * bins / n
+    sb, cb = jnp.sin(pb), jnp.cos(pb)
+    sf, cf = jnp.sin(pf / n)[..., None], jnp.cos(pf / n)[..., None]
+    num = (jnp.sin(pf) ** 2)[..., None]
+    dnum = (jnp.pi * jnp.sin(2.0 * pf))[..., None]
+    # sin and cos of pi j / n as one product of (tone, 2) and (2, bin) matrices: XLA's fusion
+    # had recomputed the bins' and tones' sines for every element of the grid (4x the time)
+    tone = jnp.stack([jnp.concatenate([sm, -cm], -1), jnp.concatenate([cm, sm], -1)], -2)
+    s_j, c_j = jnp.moveaxis(tone @ jnp.stack([cb, sb]), -2, 0)
+    peak = jnp.abs(s_j) < 0.5 * np.sin(np.pi / n)
+    s_j = jnp.where(peak, 0.0, s_j)
+    c_j = jnp.where(peak, 1.0, c_j)  # cos(pi j / n) = +-1 there; only its sign with den's
+    near = peak & (jnp.abs(f) < _NEAR)[..., None]
+    den = jnp.where(near, 1.0, s_j * cf + c_j * sf)
+    cos_x = c_j * cf - s_j * sf  # cos(pi x / n)
+    inv2 = 1.0 / (den * den)
+    c2 = (jnp.pi**2 / 3.0) * (1.0 - 1.0 / n**2)
+    fx = f[..., None]
+    gain = jnp.where(near, n * n * (1.0 - c2 * fx * fx), num * inv2)
+    dgain = jnp.where(
+        near, -2.0 * n * n * c2 * fx, (dnum - 2.0 * (jnp.pi / n) * num * cos_x / den) * inv2
+    )
+    return gain, dgain
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _rect_tone_power(a2: Array, nu: Array, bins: Array, n: int) -> Array:
+    gain, _ = _rect_parts(nu, bins, n)
+    return jnp.sum(a2[..., None] * gain, axis=-2)
+
+
+@_rect_tone_power.defjvp
+def _rect_tone_power_jvp(n, primals, tangents):
+    # the kernel's derivative is written out: autodiff of the where-branches and quotients
+    # kept several (frames, k, bins) intermediates and took 7x the map's time
+    a2, nu, bins = primals
+    da2, dnu, _ = tangents
+    gain, dgain = _rect_parts(nu, bins, n)
+    out = jnp.sum(a2[..., None] * gain, axis=-2)
+    dout = jnp.sum(da2[..., None] * gain + (a2 * dnu)[..., None] * dgain, axis=-2)
+    return out, dout
 
 
 def tone_power(
@@ -198,6 +284,8 @@ def tone_power(
     a2 = amplitude**2 * (h.real**2 + h.imag**2)
     nu = f_beat * cfg.samples / cfg.sample_rate_hz
     k = jnp.arange(cfg.samples) if bins is None else bins
+    if window_name == "rect":
+        return _rect_tone_power(a2, nu, jnp.asarray(k), cfg.samples)
     g2 = window_gain2(window_name, cfg.samples, nu[..., None] - k)
     return jnp.sum(a2[..., None] * g2, axis=-2)
 

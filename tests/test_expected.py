@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from rotsim import config as rcfg
 from rotsim import expected, maps, signal
 from rotsim.config import RadarConfig
 from rotsim.targets import PointTarget, scene_scatterers
@@ -32,6 +33,85 @@ def test_rect_gain_fast_path_matches_the_complex_kernel_at_and_near_a_peak():
     fast = np.asarray(expected.window_gain2("rect", n, nu))
     full = np.abs(np.asarray(expected.window_transform("rect", n, nu))) ** 2
     np.testing.assert_allclose(fast, full, atol=1e-6 * n * n)
+
+
+def _tone_power_by_kernel(cfg, amplitude, delay, bins):
+    """tone_power written per grid element: the rectangular kernel at nu - bin."""
+    f_beat = cfg.slope_hz_per_s * delay
+    h = rcfg.if_response(cfg, f_beat)
+    a2 = amplitude**2 * (h.real**2 + h.imag**2)
+    nu = f_beat * cfg.samples / cfg.sample_rate_hz
+    return jnp.sum(
+        a2[..., None] * expected.window_gain2("rect", cfg.samples, nu[..., None] - bins), -2
+    )
+
+
+def test_rect_tone_power_and_its_derivatives_match_the_kernel_per_element(x64):
+    """The tone power's angle-addition form and its written-out JVP against the kernel
+    evaluated at every (tone, bin), tones on, beside and between bins, at the Taylor switch
+    and beside bin n (the wrap): values, forward and reverse derivatives."""
+    cfg = RadarConfig()
+    n = cfg.samples
+    nu = jnp.array(
+        [
+            [3.0, 3.0 + 1e-4, 7.0 + 0.99e-3, 7.0 + 1.01e-3, 40.37, 99.5],
+            [n - 1e-4, n - 0.5, 0.2, 12.0 - 3e-3, 128.0, 60.75],
+        ]
+    )
+    delay = nu * cfg.sample_rate_hz / cfg.samples / cfg.slope_hz_per_s
+    amp = jnp.linspace(0.5, 2.0, nu.size).reshape(nu.shape)
+    bins = jnp.arange(n)
+
+    def ours(a, d):
+        return expected.tone_power(cfg, a, d, "rect", bins)
+
+    def ref(a, d):
+        return _tone_power_by_kernel(cfg, a, d, bins)
+
+    np.testing.assert_allclose(
+        np.asarray(ours(amp, delay)), np.asarray(ref(amp, delay)), rtol=1e-10
+    )
+    tangent = (
+        jnp.cos(jnp.arange(nu.size)).reshape(nu.shape),
+        1e-12 * jnp.sin(jnp.arange(nu.size)).reshape(nu.shape),
+    )
+    _, jo = jax.jvp(ours, (amp, delay), tangent)
+    _, jr = jax.jvp(ref, (amp, delay), tangent)
+    np.testing.assert_allclose(
+        np.asarray(jo), np.asarray(jr), rtol=1e-7, atol=1e-9 * float(jnp.max(jnp.abs(jr)))
+    )
+    w = jnp.linspace(-1.0, 2.0, 2 * n).reshape(2, n)
+    go = jax.grad(lambda a, d: jnp.sum(w * ours(a, d)), argnums=(0, 1))(amp, delay)
+    gr = jax.grad(lambda a, d: jnp.sum(w * ref(a, d)), argnums=(0, 1))(amp, delay)
+    for a, b in zip(go, gr, strict=True):
+        np.testing.assert_allclose(
+            np.asarray(a), np.asarray(b), rtol=1e-7, atol=1e-9 * float(jnp.max(jnp.abs(b)))
+        )
+
+
+def test_rect_tone_power_in_float32_keeps_the_kernels_precision():
+    cfg = RadarConfig()
+    nu = jnp.array([[3.0, 3.0 + 1e-4, 40.37, 99.5, 255.9999, 128.0004]])
+    delay = nu * cfg.sample_rate_hz / cfg.samples / cfg.slope_hz_per_s
+    amp = jnp.ones_like(nu)
+    bins = jnp.arange(cfg.samples)
+    ours = np.asarray(expected.tone_power(cfg, amp, delay, "rect", bins))
+    ref = np.asarray(_tone_power_by_kernel(cfg, amp, delay, bins))
+    assert ours.dtype == np.float32
+    np.testing.assert_allclose(ours, ref, atol=1e-4 * cfg.samples**2)
+
+
+def test_rice_mean_derivatives_match_finite_differences(x64):
+    """The written-out JVP of the Rice mean in both arguments, from no signal to a strong one."""
+    for nu2, sigma2 in ((0.0, 2.0), (0.3, 2.0), (40.0, 2.0), (1e6, 3.0)):
+        g_nu2, g_sigma2 = jax.grad(expected.rice_mean, argnums=(0, 1))(nu2, sigma2)
+        h = 1e-4 * sigma2  # the mean is ~1e3 times its derivative here: a step over rounding
+        fd = (expected.rice_mean(nu2, sigma2 + h) - expected.rice_mean(nu2, sigma2 - h)) / (2 * h)
+        assert float(g_sigma2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
+        h = 1e-6 * max(1.0, nu2)
+        lo = max(nu2 - h, 0.0)  # one-sided at nu2 = 0
+        fd = (expected.rice_mean(nu2 + h, sigma2) - expected.rice_mean(lo, sigma2)) / (nu2 + h - lo)
+        assert float(g_nu2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
 
 
 def test_rice_mean_against_rayleigh_and_monte_carlo():

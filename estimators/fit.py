@@ -50,6 +50,12 @@ The steps:
    residuals are alike and ``A`` correlated pixels carry the information of about one; without
    the scaling the posterior's 90% intervals of the Table 2 scenes held 24% of the ranges.
    On a map of the model plus its own noise the residuals are white and ``A`` is about 1.
+   The covariance itself is the sandwich ``B^-1 (J^T diag(r^2) J) B^-1`` (``B = J^T J``),
+   not ``B^-1``: the mismatch variance is one number per window, but a misfit that moves with
+   the target (a body's scatterers interfering as the beam turns) makes the residuals largest
+   where the target's Jacobian is, which only the sandwich sees (:func:`misfit_scale`). It
+   changes no estimate, only the intervals: on four Table 2 cases the fit's 90% angle
+   intervals held 10 of 13 targets, 8 with ``B^-1``.
 
 All targets are fitted at once in the sense that every window's model holds every target near
 it, but the solves are block-coordinate (each target's four parameters with its neighbours held,
@@ -92,6 +98,7 @@ __all__ = [
     "fit_map",
     "initial_detections",
     "map_data",
+    "misfit_scale",
     "map_radar",
     "site_background",
 ]
@@ -108,6 +115,7 @@ FIT_COLUMNS = [
     "chi2_dof",
     "delta_chi2",
     "corr_area",
+    "misfit_scale",
     "result",
     "result_name",
     "steps",
@@ -397,14 +405,38 @@ def _raw_moments(problem, theta, log_floor, win_f, win_b, win_n, data):
 
 @eqx.filter_jit
 def _local_jtj(problem, theta, log_floor, value, win_f, win_b, win_n, data, weight):
-    """Gauss-Newton ``J^T J`` of each target's four parameters in its window."""
+    """Per target, of its four parameters in its window: the Gauss-Newton ``J^T J`` and the
+    sandwich's meat ``J^T diag(r^2) J`` (J and r weighted)."""
 
     def one(t):
         args = (theta, t, win_f[t], win_b[t], win_n[t], data[t], weight[t])
         jac = jax.jacfwd(problem.residuals)(value[t], args)
-        return jac.T @ jac
+        r = problem.residuals(value[t], args)
+        return jac.T @ jac, (jac * (r * r)[:, None]).T @ jac
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
+
+
+def misfit_scale(bread: np.ndarray, meat: np.ndarray) -> tuple[np.ndarray, float]:
+    """The sandwich covariance ``B^-1 M B^-1`` of one target (``B = J^T J``, ``M = J^T
+    diag(r^2) J``) and how much wider it is than ``B^-1`` in range and angle: the larger of the
+    two variance ratios.
+
+    ``B^-1`` assumes every weighted residual has unit variance, as the model says. Where the
+    model misses structure that moves with the target (a body's several scatterers
+    interfering, an extended car fitted as a point) the residuals are largest exactly where
+    the target's Jacobian is, and the sandwich sees it; on the model's own maps ``M`` is about
+    ``B`` and the scale about 1.
+
+    >>> b = np.diag([4.0, 1.0, 1.0, 1.0])
+    >>> cov, scale = misfit_scale(b, 2.0 * b)  # residuals twice their modelled variance
+    >>> float(scale), float(cov[0, 0])
+    (2.0, 0.5)
+    """
+    inv = np.linalg.inv(bread)
+    cov = inv @ meat @ inv
+    scale = float(np.max(np.diagonal(cov)[:2] / np.diagonal(inv)[:2]))
+    return cov, scale
 
 
 @eqx.filter_jit
@@ -473,8 +505,9 @@ class FitSolution:
     Gauss-Newton covariance of (range, angle, rcs, log floor) in its window; ``result`` and
     ``steps`` the optimistix result code (names in :data:`RESULT_NAMES`) and step count of each
     target's final solve; ``mismatch_var`` each window's model-mismatch variance;
-    ``corr_area`` each window's residual correlation area in pixels (the covariance is already
-    scaled by it).
+    ``corr_area`` each window's residual correlation area in pixels and ``misfit_scale`` how
+    much wider the sandwich covariance is than the model's in range and angle
+    (:func:`misfit_scale`); ``covariance`` is the sandwich times the area.
     """
 
     range_m: np.ndarray
@@ -495,6 +528,7 @@ class FitSolution:
     dropped: int = 0
     window_name: str = "hann"
     background: Background | None = field(default=None, repr=False)
+    misfit_scale: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -518,6 +552,9 @@ class FitSolution:
                 "chi2_dof": self.chi2_dof,
                 "delta_chi2": self.delta_chi2,
                 "corr_area": (np.ones(self.count) if self.corr_area is None else self.corr_area),
+                "misfit_scale": (
+                    np.ones(self.count) if self.misfit_scale is None else self.misfit_scale
+                ),
                 "result": self.result,
                 "result_name": self.result_name,
                 "steps": self.steps,
@@ -839,16 +876,19 @@ def fit_map(
             + ", ".join(RESULT_NAMES[result[i]] for i in bad)
         )
     th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
-    jtj = np.asarray(
-        _local_jtj(problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight),
-        dtype=np.float64,
+    jtj, meat = (
+        np.asarray(x, dtype=np.float64)
+        for x in _local_jtj(problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight)
     )
-    # 6. correlated residuals: A neighbouring pixels count as about one independent sample
+    # 6. correlated residuals: A neighbouring pixels count as about one independent sample;
+    # residuals larger than modelled where the target's Jacobian is: the sandwich
     area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, np.arange(size) < m)[:m]
     cov = np.full((m, PARAMS, PARAMS), np.nan)
+    scale = np.ones(m)
     for i in range(m):
         try:
-            cov[i] = np.linalg.inv(jtj[i]) * area[i]
+            sandwich, scale[i] = misfit_scale(jtj[i], meat[i])
+            cov[i] = sandwich * area[i]
         except np.linalg.LinAlgError:
             result[i] = RESULT_NAMES.index("singular")
     with_t, without = (
@@ -882,6 +922,7 @@ def fit_map(
         mismatch_var=np.asarray(mismatch)[:m],
         fit_ok=ok,
         corr_area=area,
+        misfit_scale=scale,
         windows=Windows(win.frames[:m], win.bins[:m], win.data[:m]),
         mode=mode,
         dropped=dropped,

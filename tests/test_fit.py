@@ -68,10 +68,37 @@ def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
     np.testing.assert_array_less(np.abs(got - want) / sd, 4.0)
     # the model's own noise: chi-square per degree of freedom near 1 in every window
     np.testing.assert_array_less(np.abs(sol.chi2_dof - 1.0), 0.25)
-    # ... and white residuals: no correlation-area inflation of the covariance
+    # ... and white residuals: no correlation-area inflation of the covariance, and residuals
+    # as large as modelled where each target's Jacobian is: the sandwich agrees with J^T J
+    # to its own sampling noise (0.80-1.19 measured)
     np.testing.assert_array_less(sol.corr_area, 1.3)
+    np.testing.assert_array_less(np.abs(np.log(sol.misfit_scale)), np.log(1.5))
     table = sol.to_frame()
     assert list(table.columns) == fit.FIT_COLUMNS and len(table) == 4
+
+
+def test_the_sandwich_covariance_is_the_spread_of_least_squares_under_a_misfit():
+    """Linear least squares whose residuals vary 9x more than modelled where the second
+    parameter's column is large (a misfit that moves with the target): over 4,000 seeded draws
+    the estimates spread as the sandwich says, J^T J alone puts its variance 7.6x too low, and
+    misfit_scale reports that factor from one draw's residuals to within 25%."""
+    rng = np.random.default_rng(7)
+    x = np.linspace(-3.0, 3.0, 400)
+    jac = np.stack([np.exp(-(x**2)), x * np.exp(-(x**2)), np.ones_like(x), x / 3.0], axis=1)
+    sd = np.where(np.abs(x * np.exp(-(x**2))) > 0.25, 3.0, 1.0)
+    bread = jac.T @ jac
+    truth_cov = np.linalg.inv(bread) @ (jac.T * sd**2) @ jac @ np.linalg.inv(bread)
+    draws = rng.normal(size=(4000, x.size)) * sd
+    est = np.linalg.solve(bread, jac.T @ draws.T).T
+    np.testing.assert_allclose(np.cov(est.T), truth_cov, rtol=0.1, atol=0.05 * truth_cov.max())
+    ratio = truth_cov[1, 1] / np.linalg.inv(bread)[1, 1]
+    assert ratio > 5.0
+    resid = draws[0] - jac @ est[0]
+    cov, scale = fit.misfit_scale(bread, (jac * (resid**2)[:, None]).T @ jac)
+    assert scale == pytest.approx(
+        max(ratio, truth_cov[0, 0] / np.linalg.inv(bread)[0, 0]), rel=0.25
+    )
+    np.testing.assert_allclose(np.diagonal(cov)[:2], np.diagonal(truth_cov)[:2], rtol=0.3)
 
 
 def test_two_starts_on_one_target_keep_it():

@@ -98,8 +98,8 @@ __all__ = [
     "fit_map",
     "initial_detections",
     "map_data",
-    "misfit_scale",
     "map_radar",
+    "misfit_scale",
     "site_background",
 ]
 

@@ -7,9 +7,8 @@ jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every w
 - Likelihood: the fit's weighted residuals (the model's own variance plus the window's mismatch
   variance, held at the fit) over the target's window, Gaussian, tempered by the window's
   residual correlation area (``FitSolution.corr_area``: correlated pixels are not independent
-  samples) and by the fit's ``misfit_scale`` (how much more the residuals vary than modelled
-  where the target's Jacobian is: the sandwich covariance's widening); the fit's covariance
-  carries both factors.
+  samples; the fit's covariance carries the same factor, and its sandwich, which the
+  posterior does not: see :func:`sample_posterior`'s comment).
 - Groups: a target is sampled in its own window with its neighbours held at the fit; targets
   whose windows overlap *and* whose parameters are correlated are sampled jointly over the
   union of their windows (pixels in two windows counted once). Correlated: the pair's
@@ -493,10 +492,9 @@ def sample_posterior(
     # covariance carries the same factor): A correlated pixels count as one sample
     if solution.corr_area is not None:
         w_fit[:n] /= np.sqrt(np.asarray(solution.corr_area, dtype=float))[:, None, None]
-    # ... and by how much more the residuals vary than modelled where the target's Jacobian
-    # is (the fit's sandwich, its misfit_scale), so the intervals match the fit's covariance
-    if solution.misfit_scale is not None:
-        w_fit[:n] /= np.sqrt(np.asarray(solution.misfit_scale, dtype=float))[:, None, None]
+    # not also by the fit's misfit_scale (its sandwich): tried on four Table 2 cases, the
+    # flattened likelihood let two weak targets' chains spread over the whole prior (angle
+    # SDs of 60-66 deg, means 15-18 deg off) while the coverage rose from 7 to 11 of 13
     mult_all = np.ones_like(w_fit)
     mult_all[:n] = _overlap(win, np.arange(n), data.shape)
     jx, jf = _window_jacobians(problem, theta, *padded, jnp.asarray(w_fit * mult_all))

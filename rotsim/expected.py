@@ -151,7 +151,10 @@ def rice_mean(nu2: Array, sigma2: Array) -> Array:
     ``sigma sqrt(pi)/2 L_{1/2}(-nu2/sigma2)``, the Laguerre function written with the scaled
     Bessel functions so it stays finite for strong signals (it tends to ``sqrt(nu2)``).
     """
-    return _rice_mean(jnp.asarray(nu2, dtype=float), jnp.asarray(sigma2, dtype=float))
+    # floating inputs for the custom JVP, of the arguments' own precision (Python numbers
+    # take the default float)
+    dtype = jnp.result_type(nu2, sigma2, float)
+    return _rice_mean(jnp.asarray(nu2, dtype=dtype), jnp.asarray(sigma2, dtype=dtype))
 
 
 def _rice_parts(nu2: Array, sigma2: Array) -> tuple[Array, Array, Array]:
@@ -223,7 +226,7 @@ def _rect_parts(nu: Array, bins: Array, n: int) -> tuple[Array, ...]:
     ``x = nu - bin = j + f``, ``sin^2(pi x) = sin^2(pi f)`` and ``sin(pi x / n)`` is
     ``sin(pi j / n) cos(pi f / n) + cos(pi j / n) sin(pi f / n)``, whose ``j`` terms are
     products of per-tone and per-bin sines. ``j = 0`` (mod n) is set exactly, so the peak keeps
-    full precision. Returns the gain, its derivative in ``nu`` and the per-tone factors."""
+    full precision. Returns the gain and its derivative in ``nu``, both (..., k, bins)."""
     m = jnp.round(nu)
     f = nu - m
     pf = jnp.pi * f

@@ -426,6 +426,51 @@ def scatterer_power(
     return signal
 
 
+def coherent_power(
+    radar: Radar,
+    scat: Scatterers,
+    gain: Array,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    frames: Array | None = None,
+    bins: Array | None = None,
+    leakage: bool = True,
+) -> Float[Array, "rx frames bins"]:
+    """Signal power per receiver and pixel with the scatterers added in *amplitude*: speckle.
+
+    Each scatterer's FFT response is that of the IF simulator's beat tone at the frame's middle
+    chirp (:func:`rotsim.signal._scatterer_if`: the carrier phase of its round-trip path from
+    the antenna on the arm, the IF chain, the receiver's phase) times its complex ``gain`` (per
+    scatterer, e.g. :func:`rotsim.signal.scatterer_gains`), through the window's complex
+    transform; their sum's squared magnitude is the pixel's power. A body's scatterers then
+    interfere as the beam turns (glint) where :func:`scatterer_power` adds them in power. The
+    phases are held over a frame's chirps (a rigid body's common Doppler does not change its
+    scatterers' relative phases); the leakage tone is added in power (its side lobes at a
+    target's bins are far under the target).
+    """
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = map_bins(cfg, mode, bins)
+    times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
+    e = echomod.echoes(cfg, radar.beam, scat, times)
+    tau, s = e.delay_s, cfg.slope_hz_per_s
+    # the IF simulator's constant phase per chirp in cycles (carrier split as there)
+    carrier = (cfg.f0_hz * e.delay0_s) % 1.0 + cfg.f0_hz * e.ddelay_s
+    cycles = carrier - 0.5 * s * tau * tau + s * tau * cfg.adc_start_s
+    coef = e.amplitude * cfgmod.if_response(cfg, s * tau) * jnp.exp(2j * jnp.pi * (cycles % 1.0))
+    coef = (coef * gain)[..., None] * jnp.exp(1j * e.rx_phase)  # (frames, k, rx)
+    nu = s * tau * cfg.samples / cfg.sample_rate_hz
+    w = window_transform(win, cfg.samples, nu[..., None] - fft_bins)  # (frames, k, bins)
+    field = jnp.einsum("fkr,fkb->rfb", coef, w)
+    power = field.real**2 + field.imag**2
+    if leakage:
+        power = power + leakage_power(radar, win)[fft_bins][None, None, :]
+    return power
+
+
 def map_from_power(
     radar: Radar,
     signal: Float[Array, "frames bins"],

@@ -17,15 +17,20 @@ FFT leaves in each bin:
   receiver (receiver ``r`` from ``fold_in(key, r)``), right by the central limit theorem when
   the chirps are many; :func:`rotsim.expected.sample_map` is this.
 
+With ``speckle=True`` a body's scatterers add in amplitude instead, with the IF simulator's
+phases and Swerling factors for the same key (:func:`rotsim.signal.scatterer_gains`), so they
+interfere as the beam turns and the rotor arm moves the antenna (glint); by default they add in
+power, as the expected map has them.
+
 What it leaves out, by design: clutter and bright static returns (random draws of the IF
 simulator's ground; the sweeps ask how accuracy depends on the radar, not on one draw of a
-street), speckle of extended targets (their scatterers add in power, as the expected map has
-them, not coherently with a phase per frame), and the correlation of neighbouring bins that a
+street), and the correlation of neighbouring bins that a
 tapered window (``calibrated`` mode) gives the noise. Swerling targets get one power factor per
 target and sweep, as in the IF simulator.
 
 Random draws (chirps): receiver ``r``, frame ``f`` from ``fold_in(fold_in(key, r), f)``; Swerling
-factors from ``fold_in(key, SWERLING_TAG)``: the map does not depend on how frames are batched.
+factors from ``fold_in(key, SWERLING_TAG)`` (with ``speckle``, the IF simulator's tags 11 and 12
+for factors and phases): the map does not depend on how frames are batched.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from jaxtyping import Array, Float
 from rotsim import config as cfgmod
 from rotsim import expected, maps
 from rotsim.echoes import Scatterers
-from rotsim.signal import Radar, swerling_factors
+from rotsim.signal import Radar, scatterer_gains, swerling_factors
 
 __all__ = ["NOISE_MODELS", "simulate_map"]
 
@@ -58,6 +63,7 @@ def simulate_map(
     mode: str = "reference",
     window_name: str = "hann",
     noise: str = "chirps",
+    speckle: bool = False,
 ) -> xr.Dataset:
     """A map of ``targets`` drawn in the map domain (see the module docstring).
 
@@ -76,6 +82,11 @@ def simulate_map(
         Window of ``calibrated`` maps.
     noise : {'chirps', 'gaussian'}
         The chirps' exact statistics or the Gaussian approximation.
+    speckle : bool
+        Add the scatterers in amplitude with the IF simulator's phases and Swerling factors
+        for ``key`` (:func:`rotsim.signal.scatterer_gains`, :func:`rotsim.expected.coherent_power`)
+        instead of in power: a body's scatterers interfere as the beam turns (glint), each
+        receiver with its own phases. Default False (the expected map's power sum).
 
     Returns
     -------
@@ -97,6 +108,8 @@ def simulate_map(
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     if noise not in NOISE_MODELS:
         raise ValueError(f"noise is {noise!r}, expected one of {NOISE_MODELS}")
+    if not isinstance(speckle, bool):
+        raise TypeError(f"speckle is {speckle!r}, expected True or False")
     cfg = radar.config
     if isinstance(targets, expected.MapTargets):
         scat = expected.scatterers(cfg, targets)
@@ -110,24 +123,34 @@ def simulate_map(
             f"targets is a {type(targets).__name__}, expected rotsim.expected.MapTargets or "
             "rotsim.echoes.Scatterers"
         )
-    values = _draw(radar, scat, factor, key, mode, window_name, noise)
+    power = _power(radar, scat, factor, key, mode, window_name, speckle)
+    values = _draw(radar, power, key, mode, window_name, noise)
     return _as_map(cfg, np.asarray(values, dtype=float), mode, window_name)
 
 
-@functools.partial(jax.jit, static_argnames=("mode", "window_name", "noise"))
-def _draw(radar, scat, factor, key, mode, window_name, noise) -> Float[Array, "rx frames bins"]:
-    cfg = radar.config
-    power = expected.scatterer_power(
+@functools.partial(jax.jit, static_argnames=("mode", "window_name", "speckle"))
+def _power(radar, scat, factor, key, mode, window_name, speckle):
+    if speckle:
+        gain = scatterer_gains(scat, key)  # Swerling factors and phases as the IF simulator's
+        return expected.coherent_power(radar, scat, gain, mode=mode, window_name=window_name)
+    return expected.scatterer_power(
         radar, scat, mode=mode, window_name=window_name, power_factor=factor
     )
+
+
+@functools.partial(jax.jit, static_argnames=("mode", "window_name", "noise"))
+def _draw(radar, power, key, mode, window_name, noise) -> Float[Array, "rx frames bins"]:
+    # power: (frames, bins), the same on every receiver, or (rx, frames, bins)
+    cfg = radar.config
+    power = jnp.broadcast_to(power, (cfg.rx, *power.shape[-2:]))
     if noise == "gaussian":
         m = expected.map_from_power(radar, power, mode=mode, window_name=window_name)
         sd = jnp.sqrt(m.variance)
-        z = jax.vmap(lambda r: jax.random.normal(jax.random.fold_in(key, r), m.mean.shape))(
+        z = jax.vmap(lambda r: jax.random.normal(jax.random.fold_in(key, r), m.mean.shape[1:]))(
             jnp.arange(cfg.rx)
         )
         return jnp.where(sd > 0, m.mean + sd * z, 0.0)
-    amp = jnp.sqrt(power)  # (frames, bins)
+    amp = jnp.sqrt(power)  # (rx, frames, bins)
     half = jnp.sqrt(0.5 * expected.noise_power_per_bin(radar, mode=mode, window_name=window_name))
     chirps = cfg.chirps
 
@@ -141,7 +164,7 @@ def _draw(radar, scat, factor, key, mode, window_name, noise) -> Float[Array, "r
     def receiver(r):
         kr = jax.random.fold_in(key, r)
         keys = jax.vmap(lambda f: jax.random.fold_in(kr, f))(jnp.arange(cfg.frames))
-        return jax.lax.map(frame, (keys, amp), batch_size=FRAME_BATCH)
+        return jax.lax.map(frame, (keys, amp[r]), batch_size=FRAME_BATCH)
 
     values = jax.lax.map(receiver, jnp.arange(cfg.rx))
     index = jnp.arange(values.shape[-1])

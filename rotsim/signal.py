@@ -268,14 +268,21 @@ def _bright_cells(radar: Radar, key: PRNGKeyArray) -> Array:
     return jnp.zeros((clutter.angles, 2 * cfg.samples), complex).at[ia, ir].add(amp)
 
 
-def draw_sweep(radar: Radar, scat: Scatterers, key: PRNGKeyArray) -> SweepDraws:
-    """Draw the sweep-level randomness of a scene (Swerling, phases, clutter, background)."""
-    cfg, clutter = radar.config, radar.clutter
+def scatterer_gains(scat: Scatterers, key: PRNGKeyArray) -> Complex[Array, " k"]:
+    """Each scatterer's complex gain for the sweep of ``key``: the square root of its target's
+    Swerling factor times a uniform phase (the map-domain simulator's ``speckle`` draws the
+    same)."""
     factors = swerling_factors(jax.random.fold_in(key, _TAG_SWERLING), scat.swerling)
     phase = jax.random.uniform(
         jax.random.fold_in(key, _TAG_PHASE), (scat.count,), maxval=2.0 * jnp.pi
     )
-    gain = jnp.sqrt(factors[scat.target]) * jnp.exp(1j * phase)
+    return jnp.sqrt(factors[scat.target]) * jnp.exp(1j * phase)
+
+
+def draw_sweep(radar: Radar, scat: Scatterers, key: PRNGKeyArray) -> SweepDraws:
+    """Draw the sweep-level randomness of a scene (Swerling, phases, clutter, background)."""
+    cfg, clutter = radar.config, radar.clutter
+    gain = scatterer_gains(scat, key)
     cell = clutter_cell_power(cfg, radar.beam, clutter)
     amp = jnp.sqrt(cell) * echomod.volts_per_root_watt(cfg) * echomod.counts_per_volt(cfg)
     z = jax.random.normal(jax.random.fold_in(key, _TAG_CLUTTER), (2, clutter.angles, cell.size))

@@ -4,13 +4,14 @@ scene (no clutter, which the map domain does not draw), and its key and input co
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import stats
 
 from rotsim import expected, maps, mapsim, signal
 from rotsim.config import RadarConfig
-from rotsim.targets import PointTarget, scene_scatterers
+from rotsim.targets import Drone, Person, PointTarget, scene_scatterers
 
 # 4 chirps: the chirp mean of |s + n| is then far from Gaussian (a Rayleigh mean of 4 has
 # skewness 0.32), so the distribution test can tell the exact draw from the approximation
@@ -129,3 +130,59 @@ def test_bad_input_names_itself():
         mapsim.simulate_map(radar, t, jax.random.key(0), mode="db")
     with pytest.raises(TypeError, match="targets is a list"):
         mapsim.simulate_map(radar, [1, 2], jax.random.key(0))  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="speckle is 'yes'"):
+        mapsim.simulate_map(radar, t, jax.random.key(0), speckle="yes")  # type: ignore[arg-type]
+
+
+# jitted: op by op, the first call compiles every primitive on its own (30 s against 3 s)
+_coherent = jax.jit(expected.coherent_power, static_argnames=("mode",))
+_summed = jax.jit(expected.scatterer_power, static_argnames=("mode",))
+
+
+def test_one_scatterer_has_the_same_power_coherently_as_in_power():
+    """A lone point scatterer: |a W|^2 whatever its phase, so the coherent sum is the power sum
+    on every receiver."""
+    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    scat = scene_scatterers([PointTarget(10.1, 10.0, rcs_dbsm=0.0, swerling=0)])
+    gain = signal.scatterer_gains(scat, jax.random.key(3))
+    coherent = np.asarray(_coherent(radar, scat, gain, mode="magnitude"))
+    power = np.asarray(_summed(radar, scat, mode="magnitude"))
+    assert coherent.shape == (CFG.rx, *power.shape)
+    # float32: the sinc kernel against the angle-addition one, 1e-5 apart near the peak
+    np.testing.assert_allclose(coherent, np.broadcast_to(power, coherent.shape), rtol=1e-4)
+
+
+def test_speckle_follows_the_if_simulators_glint_and_the_power_sum_does_not():
+    """A person and a drone (12 dBsm each, 7 m, 4 deg apart), one key: the IF simulator's map and
+    the map-domain draw with ``speckle`` scatter about the coherent model by their noise alone
+    (chi-square per strong pixel about 1), while the power sum of the same scatterers (the same
+    Swerling factors) is off by far more than the noise: the bodies' scatterers interfere."""
+    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    scat = scene_scatterers(
+        [Person(7.0, 10.0, rcs_dbsm=12.0), Drone(7.3, 6.0, height_m=1.0, rcs_dbsm=12.0)]
+    )
+    key = jax.random.key(0)
+    stream = signal.simulate(radar, scat, key, chunk=20, adc=False)
+    if_map = maps.range_angle_map(stream, CFG, mode="magnitude").intensity.values
+    md_map = mapsim.simulate_map(radar, scat, key, mode="magnitude", speckle=True).intensity.values
+    gain = signal.scatterer_gains(scat, key)
+    coherent = _coherent(radar, scat, gain, mode="magnitude")
+    summed = _summed(radar, scat, mode="magnitude", power_factor=jnp.abs(gain) ** 2)
+    noise = np.asarray(expected.noise_power_per_bin(radar, mode="magnitude"))
+    leak = np.asarray(expected.leakage_power(radar, "rect"))[
+        np.asarray(expected.map_bins(CFG, "magnitude", None)[1])
+    ]
+    strong = np.asarray(coherent) - leak > 10.0 * noise  # signal 10 dB over a chirp's noise
+    p = int(strong.sum())
+    assert p > 500, p
+
+    def chi2(x, model):
+        m = expected.map_from_power(radar, model, mode="magnitude")
+        mean = np.broadcast_to(np.asarray(m.mean), x.shape)
+        var = np.broadcast_to(np.asarray(m.variance), x.shape)
+        return float(np.sum((x - mean)[strong] ** 2 / var[strong]) / p)
+
+    tol = 5.0 * np.sqrt(2.0 / p)
+    for x in (if_map, md_map):
+        assert abs(chi2(x, coherent) - 1.0) < tol, chi2(x, coherent)
+    assert chi2(if_map, summed) > 10.0, chi2(if_map, summed)

@@ -412,10 +412,10 @@ def _setting(p: Point) -> _Setting:
         source = scat
     else:
         mt = _targets(p.params)
-        scat = expected.scatterers(radar.config, mt, quad=_quad(mt))
+        scat = expected.scatterers(radar.config, mt, quad=expected.default_quad(mt))
         truth = np.stack([np.asarray(mt.range_m), np.asarray(mt.angle_deg)], axis=1)
         names = [f"target-{i}" for i in range(mt.count)]
-        if _quad(mt) > 1:  # extended targets: no point-target bound
+        if expected.default_quad(mt) > 1:  # extended targets: no point-target bound
             crb = np.full((mt.count, 2), np.nan)
             source = scat
         else:
@@ -426,11 +426,6 @@ def _setting(p: Point) -> _Setting:
             source = mt
     snr = _snr_db(radar, scat, p.mode)
     return _Setting(radar, source, scat, truth, names, crb, snr)
-
-
-def _quad(mt) -> int:
-    ext = np.any(np.asarray(mt.range_extent_m) > 0) or np.any(np.asarray(mt.angle_extent_deg) > 0)
-    return 5 if ext else 1
 
 
 def _snr_db(radar, scat, mode: str) -> np.ndarray:

@@ -91,12 +91,38 @@ def _broadcast(t: MapTargets) -> tuple[Array, ...]:
     )
 
 
+def default_quad(targets: MapTargets) -> int:
+    """Scatterers per target along range and angle for :func:`scatterers`: 1 for points, 5 when
+    any extent is not zero. Five points stand for a uniform spread where they are not resolved
+    (an angle extent under the beam, a range extent under about 5 bins); a longer range extent
+    is 5 resolved scatterers: pass a larger ``quad`` (about extent / bin) for a continuous
+    one."""
+    ext = np.any(np.asarray(targets.range_extent_m) > 0) or np.any(
+        np.asarray(targets.angle_extent_deg) > 0
+    )
+    return 5 if ext else 1
+
+
 def scatterers(cfg: RadarConfig, targets: MapTargets, quad: int = 1) -> Scatterers:
     """Each target as ``quad x quad`` point scatterers at antenna height over its extent.
 
     The grid is the midpoint rule for a uniform spread: offsets ``((i + 1/2) / quad - 1/2)``
-    times the extent in slant range and in azimuth, each with ``1/quad^2`` of the RCS.
+    times the extent in slant range and in azimuth, each with ``1/quad^2`` of the RCS. With
+    ``quad = 1`` a target is a point at its centre, so non-zero extents that are known here (not
+    traced) raise: pass ``quad`` (e.g. :func:`default_quad`).
     """
+    if quad < 1:
+        raise ValueError(f"quad is {quad}, expected an integer >= 1")
+    if quad == 1 and not any(
+        isinstance(x, jax.core.Tracer) for x in (targets.range_extent_m, targets.angle_extent_deg)
+    ):
+        if default_quad(targets) > 1:
+            raise ValueError(
+                "targets have non-zero extents (range_extent_m "
+                f"{np.asarray(targets.range_extent_m).tolist()}, angle_extent_deg "
+                f"{np.asarray(targets.angle_extent_deg).tolist()}) but quad is 1, which "
+                "models each as a point: pass quad >= 3 (default_quad gives 5)"
+            )
     r, a, rcs_db, er, ea = _broadcast(targets)
     u = (jnp.arange(quad) + 0.5) / quad - 0.5
     du, dv = jnp.meshgrid(u, u, indexing="ij")

@@ -72,7 +72,8 @@ def simulate_map(
     radar : Radar
         Configuration, beam, leakage and noise floor (its clutter is not drawn).
     targets : MapTargets or Scatterers
-        Targets as the map sees them (slant range, azimuth, RCS, extents), or any scatterers,
+        Targets as the map sees them (slant range, azimuth, RCS, extents: an extended target as
+        :func:`rotsim.expected.default_quad` squared scatterers over them), or any scatterers,
         e.g. ``rotsim.targets.scene_scatterers(list(scene.targets))`` for a Table 2 scene.
     key : jax.Array
         The map's random key.
@@ -112,7 +113,8 @@ def simulate_map(
         raise TypeError(f"speckle is {speckle!r}, expected True or False")
     cfg = radar.config
     if isinstance(targets, expected.MapTargets):
-        scat = expected.scatterers(cfg, targets)
+        # extended targets as 5 x 5 scatterers over their extents, points as one
+        scat = expected.scatterers(cfg, targets, expected.default_quad(targets))
         factor = None
     elif isinstance(targets, Scatterers):
         scat = targets

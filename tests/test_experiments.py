@@ -1,9 +1,11 @@
 """The analysis functions of experiments/ that feed docs and closing notes."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from experiments.floor_fit import range_correlation
+from experiments.glint import body, run, summarise
 
 
 @pytest.mark.parametrize("width", [1, 5])
@@ -20,3 +22,45 @@ def test_range_correlation_measures_a_known_smear(width):
     assert c["pixel_m"] == pytest.approx(d)
     assert c["zero_m"] == pytest.approx(width * d, abs=0.25 * d)
     assert c["half_m"] == pytest.approx(width * d / 2, abs=0.25 * d)
+
+
+def test_glint_summary_subtracts_the_noise_variance_of_the_power_sum():
+    """The glint SD is what a variant's error variance adds to the power sum's, per body and
+    range: seeded normal errors of SD 3 (speckle) and 1 (power) give a glint SD near sqrt(8)."""
+    rs = np.random.default_rng(1)
+    n = 4000
+    rows = []
+    for variant, sd in (("speckle", 3.0), ("power", 1.0)):
+        for seed, e in enumerate(rs.normal(0.0, sd, n)):
+            rows.append(
+                {
+                    "body": "person",
+                    "range": 7.0,
+                    "seed": seed,
+                    "variant": variant,
+                    "matched": True,
+                    "angle_err": e,
+                    "range_err": 0.01 * e,
+                    "angle_sd": 1.0,
+                    "range_sd": 0.01,
+                    "angle_covered": abs(e) < 1.645,
+                    "range_covered": abs(e) < 1.645,
+                }
+            )
+    s = summarise(pd.DataFrame(rows)).set_index("variant")
+    # the SD of a sample SD is sd / sqrt(2 n): 0.034 for SD 3 at n = 4000
+    assert s.loc["speckle", "glint_angle_sd"] == pytest.approx(np.sqrt(8.0), abs=0.1)
+    assert s.loc["speckle", "glint_range_sd"] == pytest.approx(0.01 * np.sqrt(8.0), abs=0.001)
+    assert s.loc["power", "glint_angle_sd"] == 0.0
+    assert s.loc["speckle", "matched"] == f"{n}/{n}"
+    # an interval of the noise's SD holds 90% of the power sum's errors, 41% of the speckle's
+    assert s.loc["power", "angle_coverage"] == pytest.approx(0.90, abs=0.02)
+    assert s.loc["speckle", "angle_coverage"] == pytest.approx(0.41, abs=0.03)
+
+
+def test_glint_names_a_bad_body_and_too_few_seeds(tmp_path):
+    with pytest.raises(ValueError, match="body is 'tree'"):
+        body("tree", 5.0, 0.0)
+    with pytest.raises(ValueError, match="seeds is 1"):
+        run(1, tmp_path, (("person", 5.0),))
+    assert not list(tmp_path.iterdir())  # nothing written

@@ -186,3 +186,28 @@ def test_speckle_follows_the_if_simulators_glint_and_the_power_sum_does_not():
     for x in (if_map, md_map):
         assert abs(chi2(x, coherent) - 1.0) < tol, chi2(x, coherent)
     assert chi2(if_map, summed) > 10.0, chi2(if_map, summed)
+
+
+def test_extended_targets_are_drawn_over_their_extent_and_quad_one_refuses_them():
+    """An extent of 1.2 m is 5 x 5 scatterers over it (the same draw as those scatterers given
+    directly), not a point at its centre; a point model of it raises, naming the extents."""
+    radar = signal.Radar(config=CFG)
+    t = expected.MapTargets(range_m=10.0, angle_deg=10.0, rcs_dbsm=0.0, range_extent_m=1.2)
+    key = jax.random.key(4)
+    a = mapsim.simulate_map(radar, t, key, noise="gaussian").intensity.values
+    scat = expected.scatterers(CFG, t, quad=5)
+    b = mapsim.simulate_map(radar, scat, key, noise="gaussian").intensity.values
+    np.testing.assert_array_equal(a, b)
+    point = expected.MapTargets(range_m=10.0, angle_deg=10.0, rcs_dbsm=0.0)
+    c = mapsim.simulate_map(radar, point, key, noise="gaussian").intensity.values
+    assert not np.allclose(a, c)
+    # the same power as the point's, spread over 5 range cells 0.24 m apart (0.195 m bins):
+    # the peak 3.7 times lower (5 for cells on bins; the bins' scalloping shares it)
+    ext = np.asarray(expected.signal_power(radar, t, quad=5, leakage=False))
+    one = np.asarray(expected.signal_power(radar, point, leakage=False))
+    assert ext.sum() == pytest.approx(one.sum(), rel=0.02)
+    assert 3.0 < one.max() / ext.max() < 5.0
+    with pytest.raises(ValueError, match=r"non-zero extents \(range_extent_m \[1.2"):
+        expected.expected_map(radar, t)
+    with pytest.raises(ValueError, match="quad is 0"):
+        expected.scatterers(CFG, t, quad=0)

@@ -1,0 +1,155 @@
+"""Glint: how far a body's interfering scatterers move the fit, with and without the rotor arm.
+
+    python -m experiments.glint [--seeds 8] [--out results/glint] [--ranges 5 7 10]
+
+A person and a drone (Table 2's bodies, :mod:`rotsim.targets`) alone at 90 deg, and a car at
+15 m, over a 60-deg sweep with the paper's chirps and angular step (267 frames), in the
+paper's ``reference`` mode, drawn by the map-domain simulator three ways with one key per
+seed (so the same phases, heading and noise):
+
+- ``speckle``: the scatterers added in amplitude with the IF simulator's phases
+  (:func:`rotsim.mapsim.simulate_map` with ``speckle=True``), the antenna on the rotor's
+  arm (``arm_m`` 0.05 m, the default): the map the IF simulator would give;
+- ``speckle_no_arm``: the same with ``arm_m = 0`` (the antenna on the axis): the scatterers'
+  relative phases are then fixed over the sweep, and what is left is fixed-phase glint;
+- ``power``: the scatterers added in power (``speckle=False``), as the fit's model has them:
+  no glint, the noise's error alone.
+
+Each seed draws the body's heading uniformly over 360 deg (``fold_in(key, HEADING_TAG)``) and
+the phases from the key as the IF simulator does; key ``fold_in(fold_in(fold_in(key(0), body),
+range), seed)``. The fit (:func:`estimators.refine.detect_refined`, method ``fit``) runs on
+every map; the truth is the measurable range and azimuth (:func:`rotsim.echoes.measurable`,
+what table3 scores against). Writes ``glint.csv`` (a row per body, range, seed and variant)
+and ``summary.csv`` (per body, range and variant: matched, bias, SD and RMS error in angle
+and range, the fit's median SD, how often its 90% interval holds the truth, and the glint
+SD ``sqrt(SD^2 - SD_power^2)`` that the variant adds to the noise's), and prints the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import jax
+import numpy as np
+import pandas as pd
+
+from estimators.refine import detect_refined
+from experiments import metrics
+from rotsim import echoes, mapsim
+from rotsim.atomic import atomic_path
+from rotsim.config import RadarConfig
+from rotsim.signal import Radar, with_config
+from rotsim.targets import Car, Drone, Person, scene_scatterers
+
+HEADING_TAG = 0x6C17  # the heading's draw, apart from the simulator's tags
+VARIANTS = ("speckle", "speckle_no_arm", "power")
+ANGLE = 90.0  # the middle of the sweep
+
+
+def sweep_config(arm_m: float = 0.05) -> RadarConfig:
+    """The paper's chirps and angular step (180 deg in 800 frames) over 60-120 deg."""
+    return RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, arm_m=arm_m)
+
+
+def body(kind: str, range_m: float, heading_deg: float):
+    if kind == "person":
+        return Person(range_m, ANGLE, heading_deg=heading_deg)
+    if kind == "drone":
+        return Drone(range_m, ANGLE, heading_deg=heading_deg)
+    if kind == "car":
+        return Car(range_m, ANGLE, heading_deg=heading_deg)
+    raise ValueError(f"body is {kind!r}, expected 'person', 'drone' or 'car'")
+
+
+def run(
+    seeds: int,
+    out: Path,
+    cells: tuple[tuple[str, float], ...],
+) -> pd.DataFrame:
+    if seeds < 2:
+        raise ValueError(f"seeds is {seeds}, expected at least 2 (an SD needs two draws)")
+    rows = []
+    for b, (kind, range_m) in enumerate(cells):
+        for seed in range(seeds):
+            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), b), seed)
+            u = jax.random.uniform(jax.random.fold_in(key, HEADING_TAG))
+            heading = 360.0 * float(u)
+            scat = scene_scatterers([body(kind, range_m, heading)])
+            for variant in VARIANTS:
+                cfg = sweep_config(0.0 if variant == "speckle_no_arm" else 0.05)
+                radar = with_config(Radar(), cfg)
+                r_true, a_true = (float(x[0]) for x in echoes.measurable(cfg, radar.beam, scat))
+                ds = mapsim.simulate_map(radar, scat, key, speckle=variant != "power")
+                det = detect_refined(ds, method="fit", radar=radar)
+                est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
+                pairs, _, _ = metrics.match(
+                    np.array([[r_true, a_true]]), est, gate_m=3.0, gate_deg=20.0
+                )
+                row = {
+                    "body": kind,
+                    "range": range_m,
+                    "seed": seed,
+                    "heading_deg": heading,
+                    "variant": variant,
+                    "matched": len(pairs) > 0,
+                }
+                if len(pairs):
+                    j = pairs[0][1]
+                    d = det.iloc[j]
+                    row |= {
+                        "range_err": est[j, 0] - r_true,
+                        "angle_err": est[j, 1] - a_true,
+                        "range_sd": d["range_sd"],
+                        "angle_sd": d["angle_sd"],
+                        "range_covered": bool(d["range_lo"] <= r_true <= d["range_hi"]),
+                        "angle_covered": bool(d["angle_lo"] <= a_true <= d["angle_hi"]),
+                    }
+                rows.append(row)
+    df = pd.DataFrame(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "glint.csv") as tmp:
+        df.to_csv(tmp, index=False)
+    s = summarise(df)
+    with atomic_path(out / "summary.csv") as tmp:
+        s.to_csv(tmp, index=False, float_format="%.4f")
+    print(s.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return s
+
+
+def summarise(df: pd.DataFrame) -> pd.DataFrame:
+    """Per body, range and variant; the glint SD against the ``power`` variant's SD."""
+    rows = []
+    for (kind, range_m, variant), g in df.groupby(["body", "range", "variant"], sort=False):
+        m = g[g["matched"]]
+        row = {"body": kind, "range": range_m, "variant": variant}
+        row["matched"] = f"{len(m)}/{len(g)}"
+        for q in ("angle", "range"):
+            e = m[f"{q}_err"] if f"{q}_err" in m else pd.Series(dtype=float)
+            row[f"{q}_bias"] = e.mean()
+            row[f"{q}_sd"] = e.std(ddof=1)
+            row[f"{q}_rms"] = float(np.sqrt(np.mean(e**2))) if len(e) else np.nan
+            row[f"fit_{q}_sd"] = m[f"{q}_sd"].median() if len(m) else np.nan
+            row[f"{q}_coverage"] = m[f"{q}_covered"].mean() if len(m) else np.nan
+        rows.append(row)
+    s = pd.DataFrame(rows)
+    for q in ("angle", "range"):
+        base = s[s["variant"] == "power"].set_index(["body", "range"])[f"{q}_sd"]
+        ref = s.set_index(["body", "range"]).index.map(base.get)
+        s[f"glint_{q}_sd"] = np.sqrt(np.maximum(s[f"{q}_sd"] ** 2 - np.asarray(ref) ** 2, 0.0))
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="glint of Table 2's bodies, with and without the arm")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--out", type=Path, default=Path("results/glint"))
+    ap.add_argument("--ranges", type=float, nargs="+", default=[5.0, 7.0, 10.0])
+    ap.add_argument("--car-range", type=float, default=15.0)
+    a = ap.parse_args()
+    cells = tuple((k, float(r)) for k in ("person", "drone") for r in a.ranges)
+    run(a.seeds, a.out, (*cells, ("car", a.car_range)))
+
+
+if __name__ == "__main__":
+    main()

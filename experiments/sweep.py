@@ -18,6 +18,8 @@ stop, step}``, both ends included; lists and ranges are the grid's axes)::
     [radar]
     hpbw_az_deg = [8.0, 16.0]       # a Gaussian beam's HPBW (default: the fitted beam)
     clutter = false                 # the IF simulator's ground clutter (--exact only)
+    speckle = false                 # scatterers add in amplitude, with the IF simulator's
+                                    #   phases: bodies glint (map domain; --exact always does)
 
     [[targets]]                     # point (or extended) targets: slant range, azimuth, RCS
     range_m = 9.1
@@ -97,7 +99,8 @@ __all__ = [
 ESTIMATORS = ("morph", "cfar", "fit", "posterior")
 MODES = ("reference", "magnitude", "calibrated")
 SWEEP_KEYS = ("seeds", "estimators", "mode", "batch")
-RADAR_KEYS = ("hpbw_az_deg", "hpbw_el_deg", "clutter")
+RADAR_KEYS = ("hpbw_az_deg", "hpbw_el_deg", "clutter", "speckle")
+FLAGS = ("clutter", "speckle")  # the radar's keys that are true or false
 TARGET_KEYS = ("range_m", "angle_deg", "rcs_dbsm", "range_extent_m", "angle_extent_deg")
 TABLES = ("sweep", "config", "radar", "targets", "scene")
 DERIVED_CONFIG = ("rotor_deg_per_s",)
@@ -290,9 +293,9 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
     radar = data.get("radar", {})
     _unknown("radar.", radar, RADAR_KEYS)
     for k, v in radar.items():
-        kind = bool if k == "clutter" else (int, float)
+        kind = bool if k in FLAGS else (int, float)
         vals = _values(f"radar.{k}", v, kind=kind)
-        values[f"radar.{k}"] = vals if k == "clutter" else [float(x) for x in vals]
+        values[f"radar.{k}"] = vals if k in FLAGS else [float(x) for x in vals]
     if "targets" in data and "scene" in data:
         raise GridError("the grid has both [[targets]] and [scene]: give one of them")
     if "targets" in data:
@@ -399,6 +402,11 @@ def _setting(p: Point) -> _Setting:
             "radar.clutter = true needs the IF simulator: the map domain draws no clutter "
             "(run with --exact)"
         )
+    if p.params.get("radar.speckle") is False and p.simulator == "if":
+        raise GridError(
+            "radar.speckle = false needs the map domain: the IF simulator's scatterers always "
+            "add in amplitude (run without --exact)"
+        )
     if "scene" in p.params:
         spec = str(p.params["scene"])
         if not spec.startswith("table2:") and not Path(spec).is_absolute():
@@ -447,7 +455,8 @@ def _simulate(p: Point, s: _Setting):
 
     key = p.random_key()
     if p.simulator == "map":
-        return mapsim.simulate_map(s.radar, s.source, key, mode=p.mode)
+        speckle = bool(p.params.get("radar.speckle", False))
+        return mapsim.simulate_map(s.radar, s.source, key, mode=p.mode, speckle=speckle)
     stream = signal.simulate(s.radar, s.scatterers, key, adc=False)
     return maps.range_angle_map(stream, s.radar.config, mode=p.mode)
 

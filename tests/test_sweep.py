@@ -135,6 +135,7 @@ def jax_key_data(k):
         ({"config": {"fov_deg": []}}, "config.fov_deg is an empty list"),
         ({"targets": [{"range_m": 9, "angle_deg": 1}], "scene": {"scenes": ["a"]}}, "both"),
         ({"sweep": {}}, "no targets"),
+        ({"radar": {"speckle": 1}, "targets": [{"range_m": 9, "angle_deg": 1}]}, "speckle has 1"),
     ],
 )
 def test_a_bad_grid_key_or_value_is_an_error_naming_it(grid, message):
@@ -340,3 +341,31 @@ def test_the_fit_records_result_codes_and_intervals(tmp_path):
     # the fit's errors are a few bounds at most (one seed, 10 dB apart)
     ratio = np.abs(table["angle_err_deg"]) / table["crb_angle_deg"]
     assert (ratio < 5).all(), ratio.tolist()
+
+
+def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
+    """radar.speckle = [false, true]: two points with their own keys; the speckled point's map is
+    the map-domain draw with speckle for its key (two targets 1 deg apart at one range, whose
+    scatterers then interfere), the other the power sum's; --exact refuses speckle = false."""
+    from rotsim import mapsim
+
+    text = (
+        TINY.replace("seeds = 6", "seeds = 1")
+        .replace("chirps = 8", "chirps = 8\n\n[radar]\nspeckle = [false, true]")
+        .replace("rcs_dbsm = [0.0, 10.0]", "rcs_dbsm = 10.0")
+        + "\n[[targets]]\nrange_m = 9.1\nangle_deg = 16.0\nrcs_dbsm = 10.0\n"
+    )
+    g = sweep.load_grid(_grid(tmp_path, text))
+    off, on = g.points()
+    assert on.params["radar.speckle"] is True and off.params["radar.speckle"] is False
+    assert on.key != off.key
+    maps = {}
+    for p in (off, on):
+        s = sweep._setting(p)
+        maps[p.params["radar.speckle"]] = sweep._simulate(p, s).intensity.values
+        for flag in (False, True):
+            ref = mapsim.simulate_map(s.radar, s.source, p.random_key(), speckle=flag)
+            same = np.array_equal(maps[p.params["radar.speckle"]], ref.intensity.values)
+            assert same == (flag == p.params["radar.speckle"])
+    with pytest.raises(sweep.GridError, match="radar.speckle = false needs the map domain"):
+        sweep._setting(g.points(exact=True)[0])

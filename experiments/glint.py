@@ -120,7 +120,8 @@ def run(
 def summarise(df: pd.DataFrame) -> pd.DataFrame:
     """Per body, range and variant; the glint SD against the ``power`` variant's SD."""
     rows = []
-    for (kind, range_m, variant), g in df.groupby(["body", "range", "variant"], sort=False):
+    for key, g in df.groupby(["body", "range", "variant"], sort=False):
+        kind, range_m, variant = key  # type: ignore[misc]
         m = g[g["matched"]]
         row = {"body": kind, "range": range_m, "variant": variant}
         row["matched"] = f"{len(m)}/{len(g)}"
@@ -129,7 +130,8 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
             row[f"{q}_bias"] = e.mean()
             row[f"{q}_sd"] = e.std(ddof=1)
             row[f"{q}_rms"] = float(np.sqrt(np.mean(e**2))) if len(e) else np.nan
-            row[f"fit_{q}_sd"] = m[f"{q}_sd"].median() if len(m) else np.nan
+            sd = np.asarray(m[f"{q}_sd"], dtype=float) if len(m) else np.array([np.nan])
+            row[f"fit_{q}_sd"] = float(np.median(sd))
             row[f"{q}_coverage"] = m[f"{q}_covered"].mean() if len(m) else np.nan
         rows.append(row)
     s = pd.DataFrame(rows)

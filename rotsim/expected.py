@@ -113,10 +113,12 @@ def scatterers(cfg: RadarConfig, targets: MapTargets, quad: int = 1) -> Scattere
     """
     if quad < 1:
         raise ValueError(f"quad is {quad}, expected an integer >= 1")
-    if quad == 1 and not any(
-        isinstance(x, jax.core.Tracer) for x in (targets.range_extent_m, targets.angle_extent_deg)
-    ):
-        if default_quad(targets) > 1:
+    if quad == 1:
+        try:
+            extended = default_quad(targets) > 1
+        except jax.errors.TracerArrayConversionError:  # traced extents: not known here
+            extended = False
+        if extended:
             raise ValueError(
                 "targets have non-zero extents (range_extent_m "
                 f"{np.asarray(targets.range_extent_m).tolist()}, angle_extent_deg "

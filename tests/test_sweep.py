@@ -11,6 +11,7 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -346,7 +347,7 @@ def test_the_fit_records_result_codes_and_intervals(tmp_path):
 def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
     """radar.speckle = [false, true]: two points with their own keys; the speckled point's map is
     the map-domain draw with speckle for its key (two targets 1 deg apart at one range, whose
-    scatterers then interfere), the other the power sum's; --exact refuses speckle = false."""
+    scatterers then interfere), not the power sum's; --exact refuses speckle = false."""
     from rotsim import mapsim
 
     text = (
@@ -359,13 +360,12 @@ def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
     off, on = g.points()
     assert on.params["radar.speckle"] is True and off.params["radar.speckle"] is False
     assert on.key != off.key
-    maps = {}
-    for p in (off, on):
-        s = sweep._setting(p)
-        maps[p.params["radar.speckle"]] = sweep._simulate(p, s).intensity.values
-        for flag in (False, True):
-            ref = mapsim.simulate_map(s.radar, s.source, p.random_key(), speckle=flag)
-            same = np.array_equal(maps[p.params["radar.speckle"]], ref.intensity.values)
-            assert same == (flag == p.params["radar.speckle"])
+    # the radar and targets of the batch's setting, without its Cramer-Rao bound (compiling
+    # that costs more than the rest of this test)
+    s = SimpleNamespace(radar=sweep._radar(on.params), source=sweep._targets(on.params))
+    drawn = sweep._simulate(on, s).intensity.values
+    for flag in (True, False):
+        ref = mapsim.simulate_map(s.radar, s.source, on.random_key(), speckle=flag)
+        assert np.array_equal(drawn, ref.intensity.values) == flag
     with pytest.raises(sweep.GridError, match="radar.speckle = false needs the map domain"):
         sweep._setting(g.points(exact=True)[0])

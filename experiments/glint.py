@@ -1,6 +1,7 @@
 """Glint: how far a body's interfering scatterers move the fit, with and without the rotor arm.
 
     python -m experiments.glint [--seeds 8] [--out results/glint] [--ranges 5 7 10]
+                                [--car-range 15] [--arms 0.1 ...]
 
 A person and a drone (Table 2's bodies, :mod:`rotsim.targets`) alone at 90 deg, and a car at
 15 m, over a 60-deg sweep with the paper's chirps and angular step (267 frames), in the
@@ -13,11 +14,14 @@ seed (so the same phases, heading and noise):
 - ``speckle_no_arm``: the same with ``arm_m = 0`` (the antenna on the axis): the scatterers'
   relative phases are then fixed over the sweep, and what is left is fixed-phase glint;
 - ``power``: the scatterers added in power (``speckle=False``), as the fit's model has them:
-  no glint, the noise's error alone.
+  no glint, the noise's error alone;
+- ``speckle_arm_<a>`` for each ``--arms`` value: speckle with the antenna ``a`` m off the axis
+  (the arm's phase turn grows as ``arm x lateral size / range``).
 
 Each seed draws the body's heading uniformly over 360 deg (``fold_in(key, HEADING_TAG)``) and
 the phases from the key as the IF simulator does; key ``fold_in(fold_in(fold_in(key(0), body),
-range), seed)``. The fit (:func:`estimators.refine.detect_refined`, method ``fit``) runs on
+range in mm), seed)`` with ``body`` the index in :data:`BODIES`, so a cell's draws do not depend
+on which other cells run. The fit (:func:`estimators.refine.detect_refined`, method ``fit``) runs on
 every map; the truth is the measurable range and azimuth (:func:`rotsim.echoes.measurable`,
 what table3 scores against). Writes ``glint.csv`` (a row per body, range, seed and variant)
 and ``summary.csv`` (per body, range and variant: matched, bias, SD and RMS error in angle
@@ -43,11 +47,22 @@ from rotsim.signal import Radar, with_config
 from rotsim.targets import Car, Drone, Person, scene_scatterers
 
 HEADING_TAG = 0x6C17  # the heading's draw, apart from the simulator's tags
-VARIANTS = ("speckle", "speckle_no_arm", "power")
+BODIES = ("person", "drone", "car")
+ARM_M = float(RadarConfig().arm_m)  # the rotor's arm, 0.05 m
 ANGLE = 90.0  # the middle of the sweep
 
 
-def sweep_config(arm_m: float = 0.05) -> RadarConfig:
+def variants(arms: tuple[float, ...] = ()) -> dict[str, tuple[float, bool]]:
+    """Each variant's arm (m) and whether its scatterers add in amplitude."""
+    out = {"speckle": (ARM_M, True), "speckle_no_arm": (0.0, True), "power": (ARM_M, False)}
+    for a in arms:
+        if not a >= 0.0:
+            raise ValueError(f"arm is {a!r} m, expected a length >= 0")
+        out[f"speckle_arm_{a:g}"] = (float(a), True)
+    return out
+
+
+def sweep_config(arm_m: float = ARM_M) -> RadarConfig:
     """The paper's chirps and angular step (180 deg in 800 frames) over 60-120 deg."""
     return RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, arm_m=arm_m)
 
@@ -59,28 +74,34 @@ def body(kind: str, range_m: float, heading_deg: float):
         return Drone(range_m, ANGLE, heading_deg=heading_deg)
     if kind == "car":
         return Car(range_m, ANGLE, heading_deg=heading_deg)
-    raise ValueError(f"body is {kind!r}, expected 'person', 'drone' or 'car'")
+    raise ValueError(f"body is {kind!r}, expected one of {BODIES}")
 
 
 def run(
     seeds: int,
     out: Path,
     cells: tuple[tuple[str, float], ...],
+    arms: tuple[float, ...] = (),
 ) -> pd.DataFrame:
     if seeds < 2:
         raise ValueError(f"seeds is {seeds}, expected at least 2 (an SD needs two draws)")
+    for kind, range_m in cells:
+        body(kind, range_m, 0.0)  # names a bad body before any work
+    drawn = variants(arms)
     rows = []
-    for b, (kind, range_m) in enumerate(cells):
+    for kind, range_m in cells:
+        cell = jax.random.fold_in(jax.random.key(0), BODIES.index(kind))
+        cell = jax.random.fold_in(cell, int(round(1000.0 * range_m)))
         for seed in range(seeds):
-            key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), b), seed)
+            key = jax.random.fold_in(cell, seed)
             u = jax.random.uniform(jax.random.fold_in(key, HEADING_TAG))
             heading = 360.0 * float(u)
             scat = scene_scatterers([body(kind, range_m, heading)])
-            for variant in VARIANTS:
-                cfg = sweep_config(0.0 if variant == "speckle_no_arm" else 0.05)
+            for variant, (arm, speckle) in drawn.items():
+                cfg = sweep_config(arm)
                 radar = with_config(Radar(), cfg)
                 r_true, a_true = (float(x[0]) for x in echoes.measurable(cfg, radar.beam, scat))
-                ds = mapsim.simulate_map(radar, scat, key, speckle=variant != "power")
+                ds = mapsim.simulate_map(radar, scat, key, speckle=speckle)
                 det = detect_refined(ds, method="fit", radar=radar)
                 est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
                 pairs, _, _ = metrics.match(
@@ -148,9 +169,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/glint"))
     ap.add_argument("--ranges", type=float, nargs="+", default=[5.0, 7.0, 10.0])
     ap.add_argument("--car-range", type=float, default=15.0)
+    ap.add_argument("--arms", type=float, nargs="*", default=[], help="more arms to draw, m")
     a = ap.parse_args()
     cells = tuple((k, float(r)) for k in ("person", "drone") for r in a.ranges)
-    run(a.seeds, a.out, (*cells, ("car", a.car_range)))
+    run(a.seeds, a.out, (*cells, ("car", a.car_range)), tuple(a.arms))
 
 
 if __name__ == "__main__":

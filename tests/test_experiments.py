@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from experiments.floor_fit import range_correlation
-from experiments.glint import body, run, summarise
+from experiments.glint import body, run, summarise, variants
 
 
 @pytest.mark.parametrize("width", [1, 5])
@@ -58,9 +58,18 @@ def test_glint_summary_subtracts_the_noise_variance_of_the_power_sum():
     assert s.loc["speckle", "angle_coverage"] == pytest.approx(0.41, abs=0.03)
 
 
-def test_glint_names_a_bad_body_and_too_few_seeds(tmp_path):
+def test_glint_names_a_bad_body_arm_or_seed_count(tmp_path):
     with pytest.raises(ValueError, match="body is 'tree'"):
         body("tree", 5.0, 0.0)
+    with pytest.raises(ValueError, match="body is 'tree'"):
+        run(2, tmp_path, (("person", 5.0), ("tree", 5.0)))
     with pytest.raises(ValueError, match="seeds is 1"):
         run(1, tmp_path, (("person", 5.0),))
+    with pytest.raises(ValueError, match="arm is -0.1 m"):
+        variants((-0.1,))
     assert not list(tmp_path.iterdir())  # nothing written
+    v = variants((0.1,))
+    assert list(v) == ["speckle", "speckle_no_arm", "power", "speckle_arm_0.1"]
+    assert [speckle for _, speckle in v.values()] == [True, True, False, True]
+    # the default arm is RadarConfig's, a float32 leaf
+    assert [arm for arm, _ in v.values()] == pytest.approx([0.05, 0.0, 0.05, 0.1])

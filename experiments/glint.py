@@ -5,8 +5,8 @@
 
 A person and a drone (Table 2's bodies, :mod:`rotsim.targets`) alone at 90 deg, and a car at
 15 m, over a 60-deg sweep with the paper's chirps and angular step (267 frames), in the
-paper's ``reference`` mode, drawn by the map-domain simulator three ways with one key per
-seed (so the same phases, heading and noise):
+paper's ``reference`` mode, drawn by the map-domain simulator three ways (or more) with one
+key per seed (so the same phases, heading and noise):
 
 - ``speckle``: the scatterers added in amplitude with the IF simulator's phases
   (:func:`rotsim.mapsim.simulate_map` with ``speckle=True``), the antenna on the rotor's
@@ -20,9 +20,9 @@ seed (so the same phases, heading and noise):
 
 Each seed draws the body's heading uniformly over 360 deg (``fold_in(key, HEADING_TAG)``) and
 the phases from the key as the IF simulator does; key ``fold_in(fold_in(fold_in(key(0), body),
-range in mm), seed)`` with ``body`` the index in :data:`BODIES`, so a cell's draws do not depend
-on which other cells run. The fit (:func:`estimators.refine.detect_refined`, method ``fit``) runs on
-every map; the truth is the measurable range and azimuth (:func:`rotsim.echoes.measurable`,
+range in mm), seed)`` with ``body`` the index in :data:`BODIES`, so a cell's draws do not
+depend on which other cells run. The fit (:func:`estimators.refine.detect_refined`, method
+``fit``) runs on every map; the truth is the measurable range and azimuth (:func:`rotsim.echoes.measurable`,
 what table3 scores against). Writes ``glint.csv`` (a row per body, range, seed and variant)
 and ``summary.csv`` (per body, range and variant: matched, bias, SD and RMS error in angle
 and range, the fit's median SD, how often its 90% interval holds the truth, and the glint

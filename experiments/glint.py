@@ -22,11 +22,12 @@ Each seed draws the body's heading uniformly over 360 deg (``fold_in(key, HEADIN
 the phases from the key as the IF simulator does; key ``fold_in(fold_in(fold_in(key(0), body),
 range in mm), seed)`` with ``body`` the index in :data:`BODIES`, so a cell's draws do not
 depend on which other cells run. The fit (:func:`estimators.refine.detect_refined`, method
-``fit``) runs on every map; the truth is the measurable range and azimuth (:func:`rotsim.echoes.measurable`,
-what table3 scores against). Writes ``glint.csv`` (a row per body, range, seed and variant)
-and ``summary.csv`` (per body, range and variant: matched, bias, SD and RMS error in angle
-and range, the fit's median SD, how often its 90% interval holds the truth, and the glint
-SD ``sqrt(SD^2 - SD_power^2)`` that the variant adds to the noise's), and prints the summary.
+``fit``) runs on every map; the truth is the measurable range and azimuth
+(:func:`rotsim.echoes.measurable`, what table3 scores against). Writes ``glint.csv`` (a row per
+body, range, seed and variant) and ``summary.csv`` (per body, range and variant: matched, bias,
+SD and RMS error in angle and range, the fit's median SD, how often its 90% interval holds the
+truth, and the glint SD ``sqrt(SD^2 - SD_power^2)`` that the variant adds to the noise's), and
+prints the summary.
 """
 
 from __future__ import annotations

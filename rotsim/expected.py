@@ -41,7 +41,7 @@ from rotsim import geometry, maps
 from rotsim.config import RadarConfig
 from rotsim.constants import SPEED_OF_LIGHT
 from rotsim.echoes import Scatterers
-from rotsim.signal import Radar, noise_floor
+from rotsim.signal import Radar, beat_cycles, noise_floor
 
 # numpy's symmetric windows as cosine sums: w[n] = sum_m c_m cos(2 pi m n / (N - 1))
 WINDOW_COEFS = {
@@ -426,6 +426,17 @@ def signal_power(
     )
 
 
+def _frame_echoes(radar: Radar, scat: Scatterers, mode, window_name, frames, bins):
+    """The map's window, its FFT bins and the scatterers' echoes at each frame's middle chirp."""
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    cfg = radar.config
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = map_bins(cfg, mode, bins)
+    times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
+    return win, fft_bins, echomod.echoes(cfg, radar.beam, scat, times)
+
+
 def scatterer_power(
     radar: Radar,
     scat: Scatterers,
@@ -440,13 +451,8 @@ def scatterer_power(
     """:func:`signal_power` of any scatterers (a scene's bodies from
     :func:`rotsim.targets.scene_scatterers`, heights and aspect-dependent RCS included), each
     scatterer's power times ``power_factor`` (per scatterer, default 1: a Swerling draw)."""
-    if mode not in maps.MODES:
-        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
-    _, fft_bins = map_bins(cfg, mode, bins)
-    times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
-    e = echomod.echoes(cfg, radar.beam, scat, times)
+    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
     amp = e.amplitude if power_factor is None else e.amplitude * jnp.sqrt(power_factor)
     signal = tone_power(cfg, amp, e.delay_s, win, fft_bins)  # (frames, bins)
     if leakage:  # its sidelobes reach every bin
@@ -477,18 +483,11 @@ def coherent_power(
     scatterers' relative phases); the leakage tone is added in power (its side lobes at a
     target's bins are far under the target).
     """
-    if mode not in maps.MODES:
-        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
-    _, fft_bins = map_bins(cfg, mode, bins)
-    times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
-    e = echomod.echoes(cfg, radar.beam, scat, times)
+    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
     tau, s = e.delay_s, cfg.slope_hz_per_s
-    # the IF simulator's constant phase per chirp in cycles (carrier split as there)
-    carrier = (cfg.f0_hz * e.delay0_s) % 1.0 + cfg.f0_hz * e.ddelay_s
-    cycles = carrier - 0.5 * s * tau * tau + s * tau * cfg.adc_start_s
-    coef = e.amplitude * cfgmod.if_response(cfg, s * tau) * jnp.exp(2j * jnp.pi * (cycles % 1.0))
+    phase = jnp.exp(2j * jnp.pi * beat_cycles(cfg, e))  # the IF simulator's, per chirp
+    coef = e.amplitude * cfgmod.if_response(cfg, s * tau) * phase
     coef = (coef * gain)[..., None] * jnp.exp(1j * e.rx_phase)  # (frames, k, rx)
     nu = s * tau * cfg.samples / cfg.sample_rate_hz
     w = window_transform(win, cfg.samples, nu[..., None] - fft_bins)  # (frames, k, bins)

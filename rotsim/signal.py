@@ -299,6 +299,15 @@ def draw_sweep(radar: Radar, scat: Scatterers, key: PRNGKeyArray) -> SweepDraws:
 # ---------------------------------------------------------------------------------------------
 
 
+def beat_cycles(cfg: RadarConfig, e: echomod.Echoes) -> Array:
+    """The constant part of each echo's FMCW phase per chirp, in cycles mod 1:
+    ``f0 tau - S tau^2 / 2 + S tau t_adc``. The carrier term ``f0 tau`` is split into the first
+    delay (reduced mod 1) and the small change since, to stay float32-exact."""
+    tau, s = e.delay_s, cfg.slope_hz_per_s
+    carrier = (cfg.f0_hz * e.delay0_s) % 1.0 + cfg.f0_hz * e.ddelay_s
+    return (carrier - 0.5 * s * tau * tau + s * tau * cfg.adc_start_s) % 1.0
+
+
 def _scatterer_if(radar: Radar, draws: SweepDraws, frame: Array) -> Array:
     """Noise-free IF of all point scatterers for one frame, (chirps, rx, samples) counts.
 
@@ -309,11 +318,7 @@ def _scatterer_if(radar: Radar, draws: SweepDraws, frame: Array) -> Array:
     t = geometry.chirp_times(cfg, frame)
     e = echomod.echoes(cfg, radar.beam, draws.scatterers, t)
     tau, s = e.delay_s, cfg.slope_hz_per_s
-    # constant part of the FMCW phase per chirp in cycles; the carrier term f0 tau is split into
-    # the frame's first delay (reduced mod 1) and the small change since, to stay float32-exact
-    carrier = (cfg.f0_hz * e.delay0_s) % 1.0 + cfg.f0_hz * e.ddelay_s
-    cycles = carrier - 0.5 * s * tau * tau + s * tau * cfg.adc_start_s
-    coef = e.amplitude * jnp.exp(2j * jnp.pi * (cycles % 1.0)) * draws.gain
+    coef = e.amplitude * jnp.exp(2j * jnp.pi * beat_cycles(cfg, e)) * draws.gain
     coef = coef[:, :, None] * jnp.exp(1j * e.rx_phase)  # (chirps, k, rx)
     b, k = radar.chirp_blocks, tau.shape[1]
     tau_b = tau.reshape(b, cfg.chirps // b, k).mean(axis=1)

@@ -6,7 +6,12 @@
 :func:`estimators.posterior.sample_posterior`. ``range_m`` is the slant range from the antenna
 and ``angle_deg`` the azimuth, physical (what ``true_measurable_*`` holds), not the authors'
 axis labels. ``range_lo``/``range_hi`` and ``angle_lo``/``angle_hi`` are 90% intervals: the
-Gauss-Newton +-1.645 SD for ``fit``, highest-density intervals for ``posterior``.
+Gauss-Newton +-1.645 SD for ``fit``, highest-density intervals for ``posterior``. Given a
+prior on the bodies' size (``glint=rotsim.glint.Spread(...)``), they also hold the glint: the
+noise's interval convolved with the azimuth and range glint of such a body at the fitted range
+(:mod:`rotsim.glint`), whose scales are ``angle_glint_deg`` and ``range_glint_m`` (0 without
+a prior). A posterior's 90% interval is taken as a Gaussian's for that (its half-width over
+1.645 as the SD), about its middle.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from estimators.fit import INTERVAL_COLUMNS, fit_map
+from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar
+from rotsim import glint as glintmod
+from rotsim.glint import Spread
 from rotsim.signal import Radar
 
 __all__ = ["REFINED_COLUMNS", "detect_refined"]
@@ -26,6 +33,8 @@ REFINED_COLUMNS = [
     "angle_deg",
     "rcs_dbsm",
     *INTERVAL_COLUMNS,
+    "angle_glint_deg",
+    "range_glint_m",
     "chi2_dof",
     "result",
     "result_name",
@@ -44,18 +53,22 @@ def detect_refined(
     corner: int | None = None,
     corner_path=None,
     background: xr.Dataset | None = None,
+    glint: Spread | None = None,
 ) -> pd.DataFrame:
     """Refine the detections of a map with ``method`` 'fit' or 'posterior'.
 
     ``corner``/``corner_path``: with the posterior, write the corner plot of detection
     ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
-    site without targets, held in the model (:func:`estimators.fit.fit_map`).
+    site without targets, held in the model (:func:`estimators.fit.fit_map`). ``glint``: a
+    prior on the bodies' size; the 90% intervals then hold the glint of such bodies.
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``
     and ``ess``); a map without targets gives an empty table.
     """
     if method not in ("fit", "posterior"):
         raise ValueError(f"method is {method!r}, expected 'fit' or 'posterior'")
+    if glint is not None and not isinstance(glint, Spread):
+        raise TypeError(f"glint is a {type(glint).__name__}, expected rotsim.glint.Spread or None")
     sol = fit_map(ds, detections, radar=radar, background=background)
     table = sol.to_frame()
     out = pd.DataFrame(
@@ -69,6 +82,8 @@ def detect_refined(
             "range_hi": table["range_m"] + Z90 * table["range_sd"],
             "angle_lo": table["angle_deg"] - Z90 * table["angle_sd"],
             "angle_hi": table["angle_deg"] + Z90 * table["angle_sd"],
+            "angle_glint_deg": 0.0,
+            "range_glint_m": 0.0,
             "chi2_dof": table["chi2_dof"],
             "result": table["result"],
             "result_name": table["result_name"],
@@ -77,7 +92,7 @@ def detect_refined(
         columns=REFINED_COLUMNS,
     )
     if method == "fit" or sol.count == 0:
-        return out
+        return _with_glint(out, ds, radar, glint)
     from estimators.posterior import sample_posterior
 
     if corner is not None and not 0 <= corner < sol.count:
@@ -92,7 +107,32 @@ def detect_refined(
         out[col] = post[col].to_numpy()
     for col in ("range_lo", "range_hi", "angle_lo", "angle_hi", "tau", "acceptance", "ess"):
         out[col] = post[col].to_numpy()
-    return out.astype({"fit_ok": bool}).reset_index(drop=True).pipe(_finite_sd)
+    out = out.astype({"fit_ok": bool}).reset_index(drop=True).pipe(_finite_sd)
+    return _with_glint(out, ds, radar, glint)
+
+
+def _with_glint(
+    out: pd.DataFrame, ds: xr.Dataset, radar: Radar | None, glint: Spread | None
+) -> pd.DataFrame:
+    """The 90% intervals widened by the glint of bodies of the ``glint`` spread, about the
+    middle of the noise's interval (the fit's estimate; a posterior's interval's middle)."""
+    if glint is None or len(out) == 0:
+        return out
+    rng = out["range_m"].to_numpy(float)
+    rng = np.where(np.isfinite(rng) & (rng > 0.0), rng, np.nan)
+    scales = {
+        "angle": glintmod.angle_scale_deg(map_radar(ds, radar), glint.lateral_m, rng),
+        "range": np.where(np.isnan(rng), np.nan, glint.depth_m),
+    }
+    out = out.copy()
+    for q, unit in (("angle", "deg"), ("range", "m")):
+        lo, hi = out[f"{q}_lo"].to_numpy(float), out[f"{q}_hi"].to_numpy(float)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        sd = np.where(np.isfinite(half) & (half >= 0.0), half / Z90, np.nan)
+        h = glintmod.interval_halfwidth(sd, scales[q])
+        out[f"{q}_lo"], out[f"{q}_hi"] = mid - h, mid + h
+        out[f"{q}_glint_{unit}"] = scales[q]
+    return out
 
 
 def _finite_sd(df: pd.DataFrame) -> pd.DataFrame:

@@ -2,6 +2,7 @@
 
     rotsim table3 --out DIR [--method morph|cfar|fit|posterior] [--input figure|map]
                   [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
+                  [--glint LATERAL DEPTH]
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
@@ -17,6 +18,11 @@ as the paper did; ``--input map`` runs on the numeric maps.
 ground clutter and bright static returns; noise from ``fold_in(case key, BACKGROUND_TAG)``),
 as a user records an empty-scene sweep before the trial; CFAR subtracts it and the fit and the
 posterior hold it in their model. The paper's morphological method has no such step.
+
+``--glint LATERAL DEPTH`` (fit and posterior): a prior on the bodies' size, the RMS spread of
+their scatterers across and along the line of sight in metres (:class:`rotsim.glint.Spread`);
+the 90% intervals then hold the glint of such bodies (:mod:`rotsim.glint`). Table 2's person,
+averaged over heading, has 0.034 and 0.035 m (:func:`rotsim.glint.body_spread`).
 
 Table 2 is followed by default (113 targets). ``--text-car`` adds the car of Section 3's text to
 case a (0 deg, 19 m), which Table 2 lacks; with it the paper's "18 zero-angle targets" holds.
@@ -37,6 +43,7 @@ from estimators.fit import INTERVAL_COLUMNS
 from experiments import metrics
 from rotsim import jaxcache, maps, signal
 from rotsim.atomic import atomic_path, write_text
+from rotsim.glint import Spread
 from rotsim.pipeline import truth
 from rotsim.render import plot_extents, render_figure
 from rotsim.scene import Scene, parse_scene, table2
@@ -71,7 +78,7 @@ ESTIMATE_TAG = (
 )
 BACKGROUND_TAG = 0xB6  # the empty-site sweep's noise key: fold_in(case key, tag)
 # what fit and posterior add to targets.csv: SDs and 90% intervals, and the fit's verdict
-UNCERTAINTY_COLUMNS = (*INTERVAL_COLUMNS, "fit_ok")
+UNCERTAINTY_COLUMNS = (*INTERVAL_COLUMNS, "angle_glint_deg", "range_glint_m", "fit_ok")
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
 
@@ -106,10 +113,12 @@ def estimate(
     workdir: Path,
     key: jax.Array | None = None,
     background=None,
+    glint: Spread | None = None,
 ) -> pd.DataFrame:
     """Detections of one map: morph on renders or the numeric map, CFAR on the map, or the
     fit / posterior (:mod:`estimators.refine`) on the map; ``background`` (CFAR, fit and
-    posterior): the map of the site without targets."""
+    posterior): the map of the site without targets; ``glint`` (fit and posterior): a prior
+    on the bodies' size, for glint-aware intervals."""
     if method == "cfar":
         from estimators.cfar import detect_cfar
 
@@ -117,7 +126,9 @@ def estimate(
     if method in ("fit", "posterior"):
         from estimators.refine import detect_refined
 
-        return detect_refined(ds, method=method, key=key, background=background)
+        return detect_refined(ds, method=method, key=key, background=background, glint=glint)
+    if glint is not None:
+        raise ValueError(f"--glint is for the fit and the posterior, not {method}")
     if background is not None:
         raise ValueError("the morphological method has no background step: drop --background")
     from estimators.morph import detect_image, detect_map
@@ -146,6 +157,7 @@ def score_case(
     text_car: bool,
     frames: int | None,
     background: bool = False,
+    glint: Spread | None = None,
 ) -> tuple[list[dict], dict]:
     """Simulate, estimate and match one case: its targets.csv rows and its cases.csv row.
 
@@ -163,6 +175,7 @@ def score_case(
             workdir=Path(tmp),
             key=jax.random.fold_in(key, ESTIMATE_TAG),
             background=empty,
+            glint=glint,
         )
     t = truth(scene)
     truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
@@ -219,6 +232,7 @@ def run(
     progress: bool = True,
     workers: int = 1,
     background: bool = False,
+    glint: Spread | None = None,
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary."""
     if method not in METHODS:
@@ -229,6 +243,8 @@ def run(
         raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
     if background and method == "morph":
         raise ValueError("--background: the morphological method has no background step")
+    if glint is not None and method not in ("fit", "posterior"):
+        raise ValueError(f"--glint is for the fit and the posterior, not {method}")
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:
@@ -239,7 +255,7 @@ def run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
-        (case, all_cases.index(case), seed, method, source, text_car, frames, background)
+        (case, all_cases.index(case), seed, method, source, text_car, frames, background, glint)
         for case in chosen
     ]
     rows, per_case = [], []
@@ -283,6 +299,7 @@ def run(
         seed=seed,
         text_car=text_car,
         background=background,
+        glint=None if glint is None else [glint.lateral_m, glint.depth_m],
     )
 
 

@@ -130,6 +130,14 @@ def _parser() -> argparse.ArgumentParser:
         help="a map of the same site without targets, same sweep: CFAR subtracts it, the fit "
         "and the posterior hold its static returns in their model",
     )
+    e.add_argument(
+        "--glint",
+        nargs=2,
+        type=float,
+        metavar=("LATERAL", "DEPTH"),
+        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
+        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
+    )
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
@@ -161,6 +169,14 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also simulate each site without its targets (an empty-scene sweep): CFAR "
         "subtracts it, the fit and the posterior hold it in their model (not with morph)",
+    )
+    t.add_argument(
+        "--glint",
+        nargs=2,
+        type=float,
+        metavar=("LATERAL", "DEPTH"),
+        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
+        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -213,6 +229,7 @@ def _estimate(args: argparse.Namespace) -> int:
         value_range=args.value_range,
         corner=args.corner,
         background=args.background,
+        glint=_spread(args.glint),
     )
     for name, path in paths.items():
         print(f"{name}: {path}")
@@ -234,8 +251,15 @@ def _table3(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         workers=args.workers,
         background=args.background,
+        glint=_spread(args.glint),
     )
     return 0
+
+
+def _spread(values: list[float] | None):
+    from rotsim.glint import Spread
+
+    return None if values is None else Spread(*values)
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -162,6 +162,18 @@ def echoes(cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers, t: Float[Arra
     )
 
 
+def measurable_weights(
+    cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers
+) -> tuple[Float[Array, " k"], Float[Array, " k"], Float[Array, " k"]]:
+    """Each scatterer's power with the beam pointed at it in azimuth (the weight of
+    :func:`measurable`), its slant range and its azimuth from the rotor axis (rad)."""
+    azimuth = jnp.arctan2(scat.pos[:, 1], scat.pos[:, 0])
+    ant = geometry.antenna_position(cfg, azimuth)
+    slant, _, el, _ = geometry.line_of_sight(cfg, scat.pos, azimuth)
+    w = received_power(cfg, beam, rcs(scat, ant), slant, jnp.zeros_like(el), el)
+    return w, slant, azimuth
+
+
 def measurable(
     cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers
 ) -> tuple[Float[Array, " targets"], Float[Array, " targets"]]:
@@ -175,10 +187,7 @@ def measurable(
     the 0-degree edge is at -0.1 deg, not 359.9, and one at the 180-degree edge at 180.0, not
     -180.0, so errors against either stay small.
     """
-    azimuth = jnp.arctan2(scat.pos[:, 1], scat.pos[:, 0])
-    ant = geometry.antenna_position(cfg, azimuth)
-    slant, _, el, _ = geometry.line_of_sight(cfg, scat.pos, azimuth)
-    w = received_power(cfg, beam, rcs(scat, ant), slant, jnp.zeros_like(el), el)
+    w, slant, azimuth = measurable_weights(cfg, beam, scat)
     n = scat.targets
     wsum = jnp.zeros(n).at[scat.target].add(w)
     r = jnp.zeros(n).at[scat.target].add(w * slant) / wsum

@@ -261,6 +261,7 @@ def estimate_file(
     value_range: Sequence[float] | None = None,
     corner: int | None = None,
     background: str | os.PathLike[str] | None = None,
+    glint=None,
 ) -> dict[str, Path]:
     """Detect targets on a map.nc or a figure image; write detections.csv and a PNG beside it.
 
@@ -272,7 +273,9 @@ def estimate_file(
     posterior, also write a corner plot of that detection (0-based) beside the table.
     ``background``: a map.nc of the same site without targets, made with the same sweep (an
     empty-scene recording): CFAR subtracts it, the fit and the posterior hold it in their model
-    (:func:`estimators.fit.fit_map`). A map without targets yields an empty table, not an error.
+    (:func:`estimators.fit.fit_map`). ``glint``: a :class:`rotsim.glint.Spread`, the bodies'
+    size, for the fit's and the posterior's glint-aware intervals on maps.
+    A map without targets yields an empty table, not an error.
     """
     from rotsim.dataset import load_map
 
@@ -288,6 +291,11 @@ def estimate_file(
         raise ValueError(
             f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
             "corner plot yet"
+        )
+    if glint is not None and (suffix != ".nc" or method not in ("fit", "posterior")):
+        raise ValueError(
+            f"--glint is for maps (.nc) with --method fit or posterior (got {src.name} with "
+            f"--method {method})"
         )
     empty = None
     if background is not None:
@@ -344,7 +352,12 @@ def estimate_file(
                 out.with_name(f"{out.stem}_corner{corner}.png") if corner is not None else None
             )
             det = detect_refined(
-                ds, method=method, corner=corner, corner_path=corner_png, background=empty
+                ds,
+                method=method,
+                corner=corner,
+                corner_path=corner_png,
+                background=empty,
+                glint=glint,
             )
             if corner_png is not None:
                 paths["corner"] = corner_png

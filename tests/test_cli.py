@@ -90,6 +90,18 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     for r, a, _ in TRUTH:
         near = (abs(det["range_m"] - r) < 0.1) & (abs(det["angle_deg"] - a) < 2.0)
         assert near.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
+    # with a body-size prior the same fit's intervals hold the glint: wider, about the estimate
+    out_g = tmp_path / "det_glint.csv"
+    args = ["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--glint", "0.035", "0.035"]
+    assert main([*args, "--out", str(out_g)]) == 0
+    g = pd.read_csv(out_g)
+    assert (g["angle_glint_deg"] > 0).all() and (g["range_glint_m"] == 0.035).all()
+    assert ((g["angle_hi"] - g["angle_lo"]) > (det["angle_hi"] - det["angle_lo"])).all()
+    assert (g["range_m"] == det["range_m"]).all()
+    args = ["estimate", str(tmp_path / "m.nc"), "--method", "cfar", "--glint", "0.03", "0.03"]
+    assert main([*args, "--out", str(tmp_path / "c.csv")]) == 2
+    assert "--glint is for maps (.nc) with --method fit or posterior" in capsys.readouterr().err
+    assert not (tmp_path / "c.csv").exists()
     # an image is fitted in dB: without the colour bar's values the error says what to give
     img = tmp_path / "fig.png"
     img.write_bytes(b"\x89PNG\r\n")

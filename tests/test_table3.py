@@ -7,6 +7,7 @@ import pytest
 
 from experiments.table3 import case_scene, run
 from rotsim.cli import main
+from rotsim.glint import Spread
 
 COLUMNS = [
     "case",
@@ -71,6 +72,22 @@ def test_same_seed_same_table_for_any_worker_count(tmp_path):
 def test_background_is_refused_for_the_morphological_method(tmp_path):
     with pytest.raises(ValueError, match="morphological method has no background step"):
         run(tmp_path / "out", method="morph", cases=["a"], background=True, progress=False)
+    assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_glint_prior_is_refused_for_methods_without_intervals(tmp_path):
+    for method in ("morph", "cfar"):
+        with pytest.raises(
+            ValueError, match=f"--glint is for the fit and the posterior, not {method}"
+        ):
+            run(
+                tmp_path / "out",
+                method=method,
+                source="map",
+                cases=["a"],
+                glint=Spread(0.03, 0.03),
+                progress=False,
+            )
     assert not (tmp_path / "out").exists()  # nothing written
 
 

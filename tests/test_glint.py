@@ -1,0 +1,190 @@
+"""Glint: the ratio-of-normals law by sampling, the interval by Monte Carlo, and the shift of a
+many-scatterer body's azimuth on the coherent map against the formula (seeded)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+from scipy import special
+
+from estimators import refine
+from rotsim import expected, glint
+from rotsim.beam import GaussianBeam, TabulatedBeam
+from rotsim.config import RadarConfig
+from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.echoes import Scatterers
+from rotsim.signal import Radar, with_config
+
+
+def _complex_normal(key, n):
+    z = jax.random.normal(key, (2, n), dtype=jnp.float64)
+    return np.asarray(z[0] + 1j * z[1]) / math.sqrt(2.0)
+
+
+def test_the_law_is_the_real_part_of_a_ratio_of_complex_normals(x64):
+    n = 100_000
+    k1, k2 = jax.random.split(jax.random.key(7))
+    x = np.sort((_complex_normal(k1, n) / _complex_normal(k2, n)).real)
+    ks = np.max(np.abs(glint.cdf(x) - (np.arange(n) + 0.5) / n))
+    assert ks < 1.63 / math.sqrt(n)  # Kolmogorov-Smirnov at 1%
+    p = np.array([0.05, 0.25, 0.5, 0.75, 0.95])
+    np.testing.assert_allclose(glint.cdf(glint.quantile(p)), p, atol=1e-12)
+    assert glint.quantile(0.95) == pytest.approx(0.9 / math.sqrt(0.19), rel=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0.3, 1.0, 3.0])
+def test_interval_holds_its_level_of_noise_plus_glint(scale, x64):
+    n = 400_000
+    k1, k2, k3 = jax.random.split(jax.random.key(11), 3)
+    noise = np.asarray(jax.random.normal(k1, (n,), dtype=jnp.float64))
+    x = (_complex_normal(k2, n) / _complex_normal(k3, n)).real
+    h = float(glint.interval_halfwidth(1.0, scale))
+    inside = np.mean(np.abs(noise + scale * x) <= h)
+    assert abs(inside - 0.9) < 4.0 * math.sqrt(0.09 / n)
+
+
+def test_interval_limits_and_bad_input():
+    z = special.ndtri(0.95)
+    out = glint.interval_halfwidth([2.0, 0.0, np.nan, 1.0], [0.0, 0.5, 1.0, np.nan])
+    assert out[0] == pytest.approx(2.0 * z, rel=1e-9)
+    assert out[1] == pytest.approx(0.5 * glint.quantile(0.95), rel=1e-12)
+    assert np.isnan(out[2]) and np.isnan(out[3])
+    assert glint.interval_halfwidth(1.0, 1.0, level=0.68) < glint.interval_halfwidth(1.0, 1.0)
+    with pytest.raises(ValueError, match="level"):
+        glint.interval_halfwidth(1.0, 1.0, level=1.0)
+    with pytest.raises(ValueError, match="scale"):
+        glint.interval_halfwidth(1.0, -1.0)
+    with pytest.raises(ValueError, match="lateral_m"):
+        glint.Spread(-0.1, 0.0)
+    with pytest.raises(ValueError, match="depth_m"):
+        glint.Spread(0.1, float("nan"))
+    with pytest.raises(ValueError, match="range_m"):
+        glint.angle_scale_deg(Radar(), 0.05, 0.0)
+
+
+def test_beam_sigma_is_the_two_way_gaussian_width():
+    # gain^2 = exp(-8 ln2 az^2 / H^2): sigma^2 = H^2 / (16 ln 2)
+    hpbw = 44.3
+    want = math.radians(hpbw) / (4.0 * math.sqrt(math.log(2.0)))
+    assert glint.beam_sigma_rad(GaussianBeam(hpbw)) == pytest.approx(want, rel=1e-4)
+    az = np.linspace(-90.0, 90.0, 721)
+    table = TabulatedBeam(az, -10.0 * 4.0 * math.log(2.0) * (az / hpbw) ** 2 / math.log(10.0))
+    assert glint.beam_sigma_rad(table) == pytest.approx(want, rel=1e-3)
+    radar = Radar()  # the fitted default beam
+    w = math.radians(float(radar.beam.hpbw_az_deg)) / (4.0 * math.sqrt(math.log(2.0)))
+    k_arm = 4.0 * math.pi * 0.05 / (SPEED_OF_LIGHT / float(radar.config.f0_hz))
+    assert glint.arm_factor(radar) == pytest.approx(2.0 * w**2 * k_arm, rel=1e-3)
+
+
+def _line_body(cfg: RadarConfig, lateral: np.ndarray, range_m: float) -> Scatterers:
+    """Equal isotropic scatterers across the line of sight at 90 deg, at the antenna's height."""
+    k = lateral.size
+    pos = np.stack([lateral, np.full(k, range_m), np.full(k, float(cfg.height_m))], axis=1)
+    return Scatterers(
+        pos=jnp.asarray(pos),
+        vel=jnp.zeros((k, 3)),
+        rcs_m2=jnp.ones(k),
+        spec_m2=jnp.zeros(k),
+        normal_rad=jnp.zeros(k),
+        lobe=jnp.zeros(k),
+        target=jnp.zeros(k, dtype=int),
+        swerling=jnp.zeros(1, dtype=int),
+    )
+
+
+def test_body_spread_of_two_equal_scatterers():
+    cfg = RadarConfig()
+    radar = Radar(config=cfg)
+    d, r = 0.1, 8.0
+    lateral, depth = glint.body_spread(cfg, radar.beam, _line_body(cfg, np.array([-d, d]), r))
+    # half the azimuth difference, times the ground range sqrt(r^2 + d^2)
+    assert lateral[0] == pytest.approx(math.atan2(d, r) * math.hypot(r, d), rel=1e-4)
+    assert depth[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def _azimuth_errors(arm: float, spread: float, range_m: float, draws: int):
+    """Peak of the noise-free coherent profile of a 30-scatterer Gaussian body against its
+    centre, over draws of positions and phases, and the formula's scale (deg)."""
+    cfg = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, arm_m=arm)
+    radar = with_config(Radar(), cfg)
+    angles = np.asarray(expected.physical_axes(cfg, "reference")[1], dtype=float)
+    w = math.degrees(glint.beam_sigma_rad(radar.beam))
+    power = jax.jit(lambda s, g: expected.coherent_power(radar, s, g, leakage=False)[0].sum(1))
+    key = jax.random.key(3)
+    errors, scales = [], []
+    for i in range(draws):
+        kx, kp = jax.random.split(jax.random.fold_in(key, i))
+        lateral = spread * np.asarray(jax.random.normal(kx, (30,)), dtype=float)
+        phase = jax.random.uniform(kp, (30,), maxval=2.0 * math.pi)
+        scat = _line_body(cfg, lateral, range_m)
+        p = np.asarray(power(scat, jnp.exp(1j * phase)), dtype=float)
+        j = int(np.argmax(p))
+        near = np.abs(angles - angles[j]) < w
+        c = np.polyfit(angles[near] - angles[j], np.log(p[near]), 2)
+        peak = angles[j] - c[1] / (2.0 * c[0])
+        centre = np.degrees(np.mean(np.arctan2(range_m, lateral)))
+        errors.append(peak - centre)
+        lat, _ = glint.body_spread(cfg, radar.beam, scat)
+        scales.append(float(glint.angle_scale_deg(radar, lat[0], range_m)))
+    return np.abs(np.array(errors)) / np.array(scales)
+
+
+def test_azimuth_glint_follows_the_formula_with_and_without_the_arm():
+    n = 120
+    se_median = math.sqrt(0.25 / n) / (2.0 * 0.5 * (4.0 / 3.0) ** -1.5)  # |X|'s density there
+    se_frac = math.sqrt(0.09 / n)
+    for arm in (0.0, 0.01):  # small shifts: sigma_theta k_arm w = 0 and 0.075
+        z = _azimuth_errors(arm, 0.05, 5.0, n)
+        assert abs(np.median(z) - glint.quantile(0.75)) < 4.0 * se_median, arm
+        assert abs(np.mean(z <= glint.quantile(0.95)) - 0.9) < 4.0 * se_frac, arm
+    # the rotor's own arm with a body 5 cm across at 5 m (0.375): the beam bounds the shift,
+    # and the formula's 90% bound is conservative
+    z = _azimuth_errors(0.05, 0.05, 5.0, n)
+    assert np.mean(z <= glint.quantile(0.95)) > 0.9
+
+
+def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
+    table = pd.DataFrame(
+        {
+            "range_m": [5.0, 10.0, np.nan],
+            "angle_deg": [30.0, 90.0, np.nan],
+            "rcs_dbsm": [0.0, 0.0, np.nan],
+            "range_sd": [0.01, 0.02, np.nan],
+            "angle_sd": [0.5, 1.0, np.nan],
+            "chi2_dof": [1.0, 1.0, np.nan],
+            "result": [0, 0, 1],
+            "result_name": ["successful"] * 2 + ["max_steps_reached"],
+            "fit_ok": [True, True, False],
+        }
+    )
+
+    class Solution:
+        count = 3
+
+        def to_frame(self):
+            return table
+
+    monkeypatch.setattr(refine, "fit_map", lambda *a, **k: Solution())
+    ds = xr.Dataset()  # the fit is stubbed; the radar is given
+    radar = Radar()
+    plain = refine.detect_refined(ds, radar=radar)
+    spread = glint.Spread(0.04, 0.03)
+    out = refine.detect_refined(ds, radar=radar, glint=spread)
+    scale = glint.angle_scale_deg(radar, 0.04, np.array([5.0, 10.0]))
+    np.testing.assert_allclose(out["angle_glint_deg"][:2], scale)
+    np.testing.assert_allclose(out["range_glint_m"][:2], 0.03)
+    h = glint.interval_halfwidth(np.array([0.5, 1.0]), scale)
+    np.testing.assert_allclose(out["angle_hi"][:2] - out["angle_deg"][:2], h)
+    np.testing.assert_allclose(out["angle_deg"][:2] - out["angle_lo"][:2], h)
+    wider = (out["range_hi"] - out["range_lo"]) > (plain["range_hi"] - plain["range_lo"])
+    assert wider[:2].all()
+    assert out.iloc[2][["angle_lo", "angle_hi", "range_glint_m"]].isna().all()
+    assert (plain["angle_glint_deg"] == 0.0).all()
+    with pytest.raises(TypeError, match="Spread"):
+        refine.detect_refined(ds, radar=radar, glint=(0.04, 0.03))  # type: ignore[arg-type]

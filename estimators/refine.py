@@ -9,12 +9,14 @@ axis labels. ``range_lo``/``range_hi`` and ``angle_lo``/``angle_hi`` are 90% int
 Gauss-Newton +-1.645 SD for ``fit``, highest-density intervals for ``posterior``. Given a
 prior on the bodies' size (``glint=rotsim.glint.Spread(...)``), they also hold the glint: the
 noise's interval convolved with the azimuth and range glint of such a body at the fitted range
-(:mod:`rotsim.glint`), whose scales are ``angle_glint_deg`` and ``range_glint_m`` (0 without
-a prior). A posterior's 90% interval is taken as a Gaussian's for that (its half-width over
-1.645 as the SD), about its middle.
+(:mod:`rotsim.glint`; in azimuth with the beam's bound on large shifts), whose scales are
+``angle_glint_deg`` and ``range_glint_m`` (0 without a prior). A posterior's 90% interval
+is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about its middle.
 """
 
 from __future__ import annotations
+
+import math
 
 import jax
 import numpy as np
@@ -120,16 +122,20 @@ def _with_glint(
         return out
     rng = out["range_m"].to_numpy(float)
     rng = np.where(np.isfinite(rng) & (rng > 0.0), rng, np.nan)
+    radar = map_radar(ds, radar)
     scales = {
-        "angle": glintmod.angle_scale_deg(map_radar(ds, radar), glint.lateral_m, rng),
+        "angle": glintmod.angle_scale_deg(radar, glint.lateral_m, rng),
         "range": np.where(np.isnan(rng), np.nan, glint.depth_m),
     }
+    # in azimuth the beam bounds a large shift (the Monte Carlo table); in range the classic
+    # glint is taken as it is
+    widths = {"angle": math.degrees(glintmod.beam_sigma_rad(radar.beam)), "range": None}
     out = out.copy()
     for q, unit in (("angle", "deg"), ("range", "m")):
         lo, hi = out[f"{q}_lo"].to_numpy(float), out[f"{q}_hi"].to_numpy(float)
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         sd = np.where(np.isfinite(half) & (half >= 0.0), half / Z90, np.nan)
-        h = glintmod.interval_halfwidth(sd, scales[q])
+        h = glintmod.interval_halfwidth(sd, scales[q], beam_sigma=widths[q])
         out[f"{q}_lo"], out[f"{q}_hi"] = mid - h, mid + h
         out[f"{q}_glint_{unit}"] = scales[q]
     return out

@@ -35,7 +35,10 @@ Both make the intervals of :func:`interval_halfwidth` conservative, not narrow.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import json
 import math
+from importlib import resources
 
 import jax.numpy as jnp
 import numpy as np
@@ -58,6 +61,8 @@ __all__ = [
     "cdf",
     "interval_halfwidth",
     "quantile",
+    "shift_levels",
+    "shift_quantiles",
 ]
 
 _GRID = 4000  # midpoints over E's probability, for the interval's integral
@@ -165,7 +170,9 @@ def angle_scale_deg(radar: Radar, lateral_m: ArrayLike, range_m: ArrayLike) -> n
     return np.degrees(lateral / rng * math.hypot(1.0, arm_factor(radar)))
 
 
-def interval_halfwidth(sd: ArrayLike, scale: ArrayLike, level: float = 0.9) -> np.ndarray:
+def interval_halfwidth(
+    sd: ArrayLike, scale: ArrayLike, level: float = 0.9, *, beam_sigma: float | None = None
+) -> np.ndarray:
     """Half-width of the central ``level`` interval of ``N(0, sd^2) + scale X``.
 
     The noise's Gaussian convolved with the glint (``X`` of :func:`cdf`). ``X`` is a Gaussian
@@ -174,6 +181,10 @@ def interval_halfwidth(sd: ArrayLike, scale: ArrayLike, level: float = 0.9) -> n
     integral over ``E``'s probability, and the half-width is found by bisection. ``scale = 0``
     gives the Gaussian's ``z sd``, ``sd = 0`` the glint's ``scale quantile((1 + level) / 2)``.
     NaN where ``sd`` or ``scale`` is NaN.
+
+    ``beam_sigma`` (the two-way beam's ``w``, in ``scale``'s unit): the glint's distribution
+    where the beam bounds it instead, ``scale`` times the Monte Carlo table's quantiles at
+    ``rho = scale / (2 w)`` (:func:`shift_levels`), which are ``X``'s as ``rho`` goes to 0.
 
     Examples
     --------
@@ -189,7 +200,12 @@ def interval_halfwidth(sd: ArrayLike, scale: ArrayLike, level: float = 0.9) -> n
         raise ValueError(f"sd is {sd!r} and scale {scale!r}: expected >= 0, scale finite")
     unknown = (np.isnan(sd) | np.isnan(scale)).ravel()
     s, g = np.where(unknown, 0.0, sd.ravel()), np.where(unknown, 0.0, scale.ravel())
-    s = np.where(np.isinf(s), np.inf, s)
+    if beam_sigma is not None:
+        if not (math.isfinite(beam_sigma) and beam_sigma > 0.0):
+            raise ValueError(f"beam_sigma is {beam_sigma!r}, expected a width > 0")
+        out = _table_halfwidth(s, g[:, None] * shift_levels(g / (2.0 * beam_sigma)), level)
+        out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
+        return out.reshape(sd.shape)
     u = (np.arange(_GRID) + 0.5) / _GRID
     e = -np.log1p(-u)  # equal-probability draws of E
     var = s[:, None] ** 2 + g[:, None] ** 2 / (2.0 * e[None, :])
@@ -212,3 +228,119 @@ def interval_halfwidth(sd: ArrayLike, scale: ArrayLike, level: float = 0.9) -> n
     out = np.where(s > 0.0, hi, exact)
     out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
     return out.reshape(sd.shape)
+
+
+# --- the saturated regime: the shift when the beam bounds it, by Monte Carlo --------------
+
+LEVELS = 400  # equal-probability levels of |shift| the table holds
+_U = np.arange(-4.0, 4.0 + 1e-9, 0.02)  # boresight in units of w about the centre
+_WINDOW = 1.5  # the fit's half-window, in w (``window_deg`` 20 over w 13.3 deg)
+_STEP = 0.01  # the shift grid, in w
+
+
+def shift_quantiles(
+    rho: float, key, *, draws: int = 4000, scatterers: int = 32, chunk: int = 500
+) -> np.ndarray:
+    """Quantiles of ``|shift| / (2 rho w)`` at the :data:`LEVELS` mid-probabilities, by Monte
+    Carlo, for bodies of ``scatterers`` equal scatterers with Gaussian azimuths and uniform
+    phases, and the arm's phase rate ``rho = sigma_theta k_arm w`` (the classic term, 87 deg
+    off it on this rotor, is left out).
+
+    Each draw's noise-free magnitude profile across the sweep, ``exp(-u^2 / 4) |sum_i
+    exp(i (psi_i + rho d_i u))|`` (``u`` the boresight in units of ``w``, the ``d_i``
+    centred to mean 0 and RMS 1), is fitted as the fit does: least squares of a point's
+    profile ``A exp(-(u - s)^2 / 4)`` over ``1.5 w`` about the profile's peak, on a grid of
+    ``s`` with a parabola through the best three. As ``rho`` goes to 0 the quantiles go to
+    ``|X|``'s; where ``rho`` nears 1 the beam bounds the shift and they fall under them.
+    Draws come from ``fold_in(key, draw)``, so the table does not depend on ``chunk``.
+    """
+    if not rho > 0.0:
+        raise ValueError(f"rho is {rho!r}, expected > 0")
+    shifts = np.arange(-_WINDOW - 1.0, _WINDOW + 1.0 + 1e-9, _STEP)
+    out = []
+    for start in range(0, draws, chunk):
+        idx = np.arange(start, min(start + chunk, draws))
+        d, psi = (np.asarray(x, dtype=float) for x in _body_draws(key, idx, scatterers))
+        d = d - d.mean(axis=1, keepdims=True)
+        d = d / np.sqrt(np.mean(d * d, axis=1, keepdims=True))
+        field = np.exp(1j * (psi[:, :, None] + rho * d[:, :, None] * _U[None, None, :])).sum(1)
+        mag = np.exp(-0.25 * _U * _U)[None, :] * np.abs(field)
+        peak = _U[np.argmax(mag, axis=1)]
+        inside = np.abs(_U[None, :] - peak[:, None]) <= _WINDOW  # (draws, u)
+        # a point's profile at each trial shift; A is linear, so the misfit is
+        # sum m^2 - (sum m g)^2 / sum g^2: the best shift maximises the second term
+        g = np.exp(-0.25 * (_U[None, :] - shifts[:, None]) ** 2)  # (shifts, u)
+        mg = np.einsum("du,su->ds", mag * inside, g)
+        gg = np.einsum("du,su->ds", inside.astype(float), g * g)
+        score = mg * mg / gg
+        j = np.clip(np.argmax(score, axis=1), 1, shifts.size - 2)
+        r = np.arange(idx.size)
+        y0, y1, y2 = score[r, j - 1], score[r, j], score[r, j + 1]
+        den = y0 - 2.0 * y1 + y2
+        frac = np.where(den < 0.0, 0.5 * (y0 - y2) / np.where(den < 0.0, den, -1.0), 0.0)
+        out.append(shifts[j] + np.clip(frac, -1.0, 1.0) * _STEP)
+    t = np.abs(np.concatenate(out)) / (2.0 * rho)
+    return np.quantile(t, (np.arange(LEVELS) + 0.5) / LEVELS)
+
+
+def _body_draws(key, idx: np.ndarray, scatterers: int):
+    """Azimuth offsets and phases of draws ``idx``, each from ``fold_in(key, draw)``."""
+    import jax
+
+    def one(i):
+        kd, kp = jax.random.split(jax.random.fold_in(key, i))
+        d = jax.random.normal(kd, (scatterers,))
+        return d, jax.random.uniform(kp, (scatterers,), maxval=2.0 * math.pi)
+
+    return jax.vmap(one)(jnp.asarray(idx))
+
+
+@functools.cache
+def _table() -> tuple[np.ndarray, np.ndarray]:
+    """The Monte Carlo table (``rotsim/data/glint_table.json``) with ``X``'s own quantiles as
+    its ``rho = 0`` row."""
+    text = resources.files("rotsim").joinpath("data/glint_table.json").read_text()
+    data = json.loads(text)
+    rho = np.concatenate([[0.0], np.asarray(data["rho"], dtype=float)])
+    mids = (np.arange(LEVELS) + 0.5) / LEVELS
+    rows = np.asarray(data["abs_shift_over_2rho"], dtype=float)
+    if rows.shape != (rho.size - 1, LEVELS):
+        raise ValueError(f"glint_table.json holds {rows.shape} quantiles, expected {LEVELS} a row")
+    return rho, np.vstack([quantile(0.5 + 0.5 * mids), rows])
+
+
+def shift_levels(rho: ArrayLike) -> np.ndarray:
+    """``|shift| / (2 rho w)`` at the :data:`LEVELS` mid-probabilities for each ``rho``: the
+    table's rows interpolated linearly in ``rho``; beyond its last row the shift itself is
+    held (the beam bounds it), so the ratio falls as ``1 / rho``."""
+    r = np.asarray(rho, dtype=float).ravel()
+    grid, rows = _table()
+    inside = np.clip(r, 0.0, grid[-1])
+    j = np.clip(np.searchsorted(grid, inside, side="right") - 1, 0, grid.size - 2)
+    f = ((inside - grid[j]) / (grid[j + 1] - grid[j]))[:, None]
+    out = (1.0 - f) * rows[j] + f * rows[j + 1]
+    return out * np.where(r > grid[-1], grid[-1] / np.where(r > 0.0, r, 1.0), 1.0)[:, None]
+
+
+def _table_halfwidth(s: np.ndarray, shifts: np.ndarray, level: float) -> np.ndarray:
+    """The interval of noise ``N(0, s^2)`` plus a symmetric glint of equal-probability
+    magnitudes ``shifts`` (one row a target), by bisection."""
+    mids = (np.arange(LEVELS) + 0.5) / LEVELS
+    alone = np.array([np.interp(level, mids, row) for row in shifts])  # s = 0
+    s_safe = np.where(s > 0.0, s, 1.0)[:, None]
+
+    def covered(h: np.ndarray) -> np.ndarray:
+        hh = h[:, None]
+        upper = special.ndtr((hh - shifts) / s_safe)
+        return (upper - special.ndtr((-hh - shifts) / s_safe)).mean(axis=1)
+
+    tail = 1.0 - 0.25 * (1.0 - level)
+    lo = np.zeros(s.shape)
+    hi = float(special.ndtri(tail)) * s + shifts.max(axis=1)
+    hi = np.where(np.isfinite(hi), hi, 0.0)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        inside = covered(mid) >= level
+        hi = np.where(inside, mid, hi)
+        lo = np.where(inside, lo, mid)
+    return np.where(s > 0.0, hi, alone)

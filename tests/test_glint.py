@@ -1,9 +1,12 @@
-"""Glint: the ratio-of-normals law by sampling, the interval by Monte Carlo, and the shift of a
-many-scatterer body's azimuth on the coherent map against the formula (seeded)."""
+"""Glint: the ratio-of-normals law by sampling, the interval by Monte Carlo, the shift of a
+many-scatterer body's azimuth on the coherent map against the formula and the saturated table
+(seeded), and the table regenerated (``python -m experiments.glint_table``)."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
-from scipy import special
+from scipy import optimize, special
 
 from estimators import refine
 from rotsim import expected, glint
@@ -109,44 +112,82 @@ def test_body_spread_of_two_equal_scatterers():
 
 
 def _azimuth_errors(arm: float, spread: float, range_m: float, draws: int):
-    """Peak of the noise-free coherent profile of a 30-scatterer Gaussian body against its
-    centre, over draws of positions and phases, and the formula's scale (deg)."""
+    """The fitted azimuth of a 30-scatterer Gaussian body on the noise-free coherent map
+    against its centre, over draws of positions and phases, over the formula's scale.
+
+    The fit: least squares (scipy's curve_fit) of a point's magnitude profile across the sweep,
+    ``A exp(-(phi - s)^2 / (4 w^2))``, over 1.5 w about the profile's peak, as the table's."""
     cfg = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, arm_m=arm)
     radar = with_config(Radar(), cfg)
     angles = np.asarray(expected.physical_axes(cfg, "reference")[1], dtype=float)
     w = math.degrees(glint.beam_sigma_rad(radar.beam))
     power = jax.jit(lambda s, g: expected.coherent_power(radar, s, g, leakage=False)[0].sum(1))
     key = jax.random.key(3)
-    errors, scales = [], []
+    z = []
     for i in range(draws):
         kx, kp = jax.random.split(jax.random.fold_in(key, i))
         lateral = spread * np.asarray(jax.random.normal(kx, (30,)), dtype=float)
         phase = jax.random.uniform(kp, (30,), maxval=2.0 * math.pi)
         scat = _line_body(cfg, lateral, range_m)
-        p = np.asarray(power(scat, jnp.exp(1j * phase)), dtype=float)
-        j = int(np.argmax(p))
-        near = np.abs(angles - angles[j]) < w
-        c = np.polyfit(angles[near] - angles[j], np.log(p[near]), 2)
-        peak = angles[j] - c[1] / (2.0 * c[0])
+        mag = np.sqrt(np.asarray(power(scat, jnp.exp(1j * phase)), dtype=float))
+        top = angles[int(np.argmax(mag))]
+        near = np.abs(angles - top) <= 1.5 * w
+        (_, peak), _ = optimize.curve_fit(
+            lambda x, a, s: a * np.exp(-((x - s) ** 2) / (4.0 * w * w)),
+            angles[near],
+            mag[near],
+            p0=(mag.max(), top),
+        )
         centre = np.degrees(np.mean(np.arctan2(range_m, lateral)))
-        errors.append(peak - centre)
         lat, _ = glint.body_spread(cfg, radar.beam, scat)
-        scales.append(float(glint.angle_scale_deg(radar, lat[0], range_m)))
-    return np.abs(np.array(errors)) / np.array(scales)
+        z.append(abs(peak - centre) / float(glint.angle_scale_deg(radar, lat[0], range_m)))
+    return np.array(z), w
 
 
-def test_azimuth_glint_follows_the_formula_with_and_without_the_arm():
+def test_azimuth_glint_follows_the_formula_and_the_table():
     n = 120
     se_median = math.sqrt(0.25 / n) / (2.0 * 0.5 * (4.0 / 3.0) ** -1.5)  # |X|'s density there
     se_frac = math.sqrt(0.09 / n)
     for arm in (0.0, 0.01):  # small shifts: sigma_theta k_arm w = 0 and 0.075
-        z = _azimuth_errors(arm, 0.05, 5.0, n)
+        z, _ = _azimuth_errors(arm, 0.05, 5.0, n)
         assert abs(np.median(z) - glint.quantile(0.75)) < 4.0 * se_median, arm
         assert abs(np.mean(z <= glint.quantile(0.95)) - 0.9) < 4.0 * se_frac, arm
-    # the rotor's own arm with a body 5 cm across at 5 m (0.375): the beam bounds the shift,
-    # and the formula's 90% bound is conservative
-    z = _azimuth_errors(0.05, 0.05, 5.0, n)
-    assert np.mean(z <= glint.quantile(0.95)) > 0.9
+    # the rotor's own arm with a body 5 cm across at 5 m: rho = 0.375, where the beam bounds
+    # the shift; the formula's 90% bound is too wide there, the table's holds 90%
+    z, w = _azimuth_errors(0.05, 0.05, 5.0, n)
+    scale = float(glint.angle_scale_deg(Radar(), 0.05, 5.0))
+    row = glint.shift_levels(scale / (2.0 * w))[0]
+    mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
+    assert np.mean(z <= glint.quantile(0.95)) > 0.9 + 2.0 * se_frac
+    assert abs(np.mean(z <= np.interp(0.9, mids, row)) - 0.9) < 4.0 * se_frac
+    assert abs(np.median(z) - np.interp(0.5, mids, row)) < 4.0 * se_median
+
+
+def test_the_table_regenerates_and_meets_the_formula_at_small_rho():
+    from experiments.glint_table import RHO, row_key
+
+    table = json.loads(
+        Path(glint.__file__).with_name("data").joinpath("glint_table.json").read_text()
+    )
+    assert table["rho"] == [float(r) for r in RHO]
+    row = 5
+    again = glint.shift_quantiles(float(RHO[row]), row_key(row), draws=table["draws"])
+    np.testing.assert_array_equal(
+        [float(f"{v:.6g}") for v in again], table["abs_shift_over_2rho"][row]
+    )
+    # at rho 0.02 the Monte Carlo's median and 90% point are X's (4 SE of 4,000 draws)
+    mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
+    first = np.asarray(table["abs_shift_over_2rho"][0])
+    se = math.sqrt(0.25 / table["draws"]) / (2.0 * 0.5 * (4.0 / 3.0) ** -1.5)
+    assert abs(np.interp(0.5, mids, first) - glint.quantile(0.75)) < 4.0 * se
+    # the interval with the table: X's at rho -> 0, narrower where the beam bounds the shift
+    tiny = glint.interval_halfwidth(1.0, 1e-3, beam_sigma=10.0)
+    assert tiny == pytest.approx(glint.interval_halfwidth(1.0, 1e-3), rel=1e-4)
+    bounded = glint.interval_halfwidth(0.5, 10.0, beam_sigma=13.3)  # rho 0.38
+    assert bounded < 0.8 * glint.interval_halfwidth(0.5, 10.0)
+    assert np.isnan(glint.interval_halfwidth(np.nan, 1.0, beam_sigma=13.3))
+    with pytest.raises(ValueError, match="beam_sigma"):
+        glint.interval_halfwidth(1.0, 1.0, beam_sigma=0.0)
 
 
 def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
@@ -179,7 +220,8 @@ def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
     scale = glint.angle_scale_deg(radar, 0.04, np.array([5.0, 10.0]))
     np.testing.assert_allclose(out["angle_glint_deg"][:2], scale)
     np.testing.assert_allclose(out["range_glint_m"][:2], 0.03)
-    h = glint.interval_halfwidth(np.array([0.5, 1.0]), scale)
+    w = math.degrees(glint.beam_sigma_rad(radar.beam))
+    h = glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w)
     np.testing.assert_allclose(out["angle_hi"][:2] - out["angle_deg"][:2], h)
     np.testing.assert_allclose(out["angle_deg"][:2] - out["angle_lo"][:2], h)
     wider = (out["range_hi"] - out["range_lo"]) > (plain["range_hi"] - plain["range_lo"])

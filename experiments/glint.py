@@ -27,7 +27,10 @@ depend on which other cells run. The fit (:func:`estimators.refine.detect_refine
 body, range, seed and variant) and ``summary.csv`` (per body, range and variant: matched, bias,
 SD and RMS error in angle and range, the fit's median SD, how often its 90% interval holds the
 truth, and the glint SD ``sqrt(SD^2 - SD_power^2)`` that the variant adds to the noise's), and
-prints the summary.
+prints the summary. Two intervals are scored: the noise's (``+-1.645 SD``) and, with the
+scatterers added in amplitude, the glint-aware one of :func:`estimators.refine.detect_refined`
+given the body's own spread (:func:`rotsim.glint.body_spread`: the prior a user would give,
+here exact), with ``_glint`` in the column names; ``power`` has no glint, so both are the same.
 """
 
 from __future__ import annotations
@@ -39,9 +42,9 @@ import jax
 import numpy as np
 import pandas as pd
 
-from estimators.refine import detect_refined
+from estimators.refine import Z90, detect_refined
 from experiments import metrics
-from rotsim import echoes, mapsim
+from rotsim import echoes, glint, mapsim
 from rotsim.atomic import atomic_path
 from rotsim.config import RadarConfig
 from rotsim.signal import Radar, with_config
@@ -103,7 +106,10 @@ def run(
                 radar = with_config(Radar(), cfg)
                 r_true, a_true = (float(x[0]) for x in echoes.measurable(cfg, radar.beam, scat))
                 ds = mapsim.simulate_map(radar, scat, key, speckle=speckle)
-                det = detect_refined(ds, method="fit", radar=radar)
+                # the body's own spread as the prior (glint-aware intervals; none in power)
+                lat, dep = (float(x[0]) for x in glint.body_spread(cfg, radar.beam, scat))
+                prior = glint.Spread(lat, dep) if speckle else None
+                det = detect_refined(ds, method="fit", radar=radar, glint=prior)
                 est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
                 pairs, _, _ = metrics.match(
                     np.array([[r_true, a_true]]), est, gate_m=3.0, gate_deg=20.0
@@ -124,8 +130,15 @@ def run(
                         "angle_err": est[j, 1] - a_true,
                         "range_sd": d["range_sd"],
                         "angle_sd": d["angle_sd"],
-                        "range_covered": bool(d["range_lo"] <= r_true <= d["range_hi"]),
-                        "angle_covered": bool(d["angle_lo"] <= a_true <= d["angle_hi"]),
+                        # the noise's interval, +-1.645 SD
+                        "range_covered": bool(abs(est[j, 0] - r_true) <= Z90 * d["range_sd"]),
+                        "angle_covered": bool(abs(est[j, 1] - a_true) <= Z90 * d["angle_sd"]),
+                        "lateral_m": lat,
+                        "depth_m": dep,
+                        "angle_glint_deg": d["angle_glint_deg"],
+                        "angle_width_glint": d["angle_hi"] - d["angle_lo"],
+                        "range_covered_glint": bool(d["range_lo"] <= r_true <= d["range_hi"]),
+                        "angle_covered_glint": bool(d["angle_lo"] <= a_true <= d["angle_hi"]),
                     }
                 rows.append(row)
     df = pd.DataFrame(rows)
@@ -155,6 +168,9 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
             sd = np.asarray(m[f"{q}_sd"], dtype=float) if len(m) else np.array([np.nan])
             row[f"fit_{q}_sd"] = float(np.median(sd))
             row[f"{q}_coverage"] = m[f"{q}_covered"].mean() if len(m) else np.nan
+            col = f"{q}_covered_glint"
+            row[f"{q}_coverage_glint"] = m[col].astype(bool).mean() if len(m) else np.nan
+        row["angle_width_glint"] = float(np.median(m["angle_width_glint"])) if len(m) else np.nan
         rows.append(row)
     s = pd.DataFrame(rows)
     for q in ("angle", "range"):

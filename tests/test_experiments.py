@@ -45,6 +45,10 @@ def test_glint_summary_subtracts_the_noise_variance_of_the_power_sum():
                     "range_sd": 0.01,
                     "angle_covered": abs(e) < 1.645,
                     "range_covered": abs(e) < 1.645,
+                    # a glint-aware interval as wide as the speckle's errors
+                    "angle_covered_glint": abs(e) < 1.645 * sd,
+                    "range_covered_glint": abs(e) < 1.645 * sd,
+                    "angle_width_glint": 2.0 * 1.645 * sd,
                 }
             )
     s = summarise(pd.DataFrame(rows)).set_index("variant")
@@ -56,6 +60,8 @@ def test_glint_summary_subtracts_the_noise_variance_of_the_power_sum():
     # an interval of the noise's SD holds 90% of the power sum's errors, 41% of the speckle's
     assert s.loc["power", "angle_coverage"] == pytest.approx(0.90, abs=0.02)
     assert s.loc["speckle", "angle_coverage"] == pytest.approx(0.41, abs=0.03)
+    assert s.loc["speckle", "angle_coverage_glint"] == pytest.approx(0.90, abs=0.02)
+    assert s.loc["speckle", "angle_width_glint"] == pytest.approx(2.0 * 1.645 * 3.0)
 
 
 def test_glint_names_a_bad_body_arm_or_seed_count(tmp_path):

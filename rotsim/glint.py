@@ -214,16 +214,8 @@ def interval_halfwidth(
     def covered(h: np.ndarray) -> np.ndarray:
         return (2.0 * special.ndtr(h[:, None] / root) - 1.0).mean(axis=1)
 
-    # an upper bound: the noise and the glint each outside theirs with (1 - level) / 2
     tail = 1.0 - 0.25 * (1.0 - level)
-    lo = np.zeros(s.shape)
-    hi = float(special.ndtri(tail)) * s + g * float(quantile(tail))
-    hi = np.where(np.isfinite(hi), hi, 0.0)
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        inside = covered(mid) >= level
-        hi = np.where(inside, mid, hi)
-        lo = np.where(inside, lo, mid)
+    hi = _bisect(covered, level, float(special.ndtri(tail)) * s + g * float(quantile(tail)))
     exact = g * float(quantile(0.5 + 0.5 * level))  # sd = 0: X's own quantile
     out = np.where(s > 0.0, hi, exact)
     out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
@@ -335,12 +327,19 @@ def _table_halfwidth(s: np.ndarray, shifts: np.ndarray, level: float) -> np.ndar
         return (upper - special.ndtr((-hh - shifts) / s_safe)).mean(axis=1)
 
     tail = 1.0 - 0.25 * (1.0 - level)
-    lo = np.zeros(s.shape)
-    hi = float(special.ndtri(tail)) * s + shifts.max(axis=1)
-    hi = np.where(np.isfinite(hi), hi, 0.0)
+    hi = _bisect(covered, level, float(special.ndtri(tail)) * s + shifts.max(axis=1))
+    return np.where(s > 0.0, hi, alone)
+
+
+def _bisect(covered, level: float, upper: np.ndarray) -> np.ndarray:
+    """The smallest half-width with ``covered(h) >= level``, per target, from ``[0, upper]``:
+    ``upper`` is a bound (the noise and the glint each outside theirs with probability
+    ``(1 - level) / 2``); 50 halvings."""
+    lo = np.zeros(upper.shape)
+    hi = np.where(np.isfinite(upper), upper, 0.0)
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         inside = covered(mid) >= level
         hi = np.where(inside, mid, hi)
         lo = np.where(inside, lo, mid)
-    return np.where(s > 0.0, hi, alone)
+    return hi

@@ -404,7 +404,7 @@ def _raw_moments(problem, theta, log_floor, win_f, win_b, win_n, data):
 
 
 @eqx.filter_jit
-def _local_jtj(problem, theta, log_floor, value, win_f, win_b, win_n, data, weight):
+def _local_bread_meat(problem, theta, log_floor, value, win_f, win_b, win_n, data, weight):
     """Per target, of its four parameters in its window: the Gauss-Newton ``J^T J`` and the
     sandwich's meat ``J^T diag(r^2) J`` (J and r weighted)."""
 
@@ -878,7 +878,9 @@ def fit_map(
     th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
     jtj, meat = (
         np.asarray(x, dtype=np.float64)
-        for x in _local_jtj(problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight)
+        for x in _local_bread_meat(
+            problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight
+        )
     )
     # 6. correlated residuals: A neighbouring pixels count as about one independent sample;
     # residuals larger than modelled where the target's Jacobian is: the sandwich

@@ -130,14 +130,7 @@ def _parser() -> argparse.ArgumentParser:
         help="a map of the same site without targets, same sweep: CFAR subtracts it, the fit "
         "and the posterior hold its static returns in their model",
     )
-    e.add_argument(
-        "--glint",
-        nargs=2,
-        type=float,
-        metavar=("LATERAL", "DEPTH"),
-        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
-        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
-    )
+    _add_glint(e)
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
@@ -170,14 +163,7 @@ def _parser() -> argparse.ArgumentParser:
         help="also simulate each site without its targets (an empty-scene sweep): CFAR "
         "subtracts it, the fit and the posterior hold it in their model (not with morph)",
     )
-    t.add_argument(
-        "--glint",
-        nargs=2,
-        type=float,
-        metavar=("LATERAL", "DEPTH"),
-        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
-        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
-    )
+    _add_glint(t)
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     w = sub.add_parser(
@@ -254,6 +240,17 @@ def _table3(args: argparse.Namespace) -> int:
         glint=_spread(args.glint),
     )
     return 0
+
+
+def _add_glint(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--glint",
+        nargs=2,
+        type=float,
+        metavar=("LATERAL", "DEPTH"),
+        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
+        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
+    )
 
 
 def _spread(values: list[float] | None):

@@ -17,7 +17,7 @@ beam's, at ``theta_c + w^2 d ln|Z|^2 / d phi``. That shift is
 
     ``scale * X``, ``scale = sigma_theta sqrt(1 + (2 w^2 k_arm)^2)``,
 
-with ``sigma_theta`` the bodies' power-weighted RMS azimuth spread and ``X`` the real part of
+with ``sigma_theta`` the body's power-weighted RMS azimuth spread and ``X`` the real part of
 the ratio of two independent standard complex normals: density ``(1 + x^2)^(-3/2) / 2``, a
 Student t with 2 degrees of freedom over ``sqrt 2``, median ``|X|`` 0.577, 90% of ``|X|``
 under 2.065, infinite variance. With the arm at zero this is the classic glint (the apparent
@@ -27,9 +27,10 @@ response in place of the beam gives ``sigma_r X`` (no arm term: the arm moves ev
 scatterer's range alike).
 
 Assumptions, and where they fail: small shifts (``sigma_theta k_arm w`` well under 1; where
-it nears 1 the beam bounds the shift and the tails are lighter than ``X``'s), and a body of
-many comparable scatterers (one dominant scatterer, as a car's specular face, glints less).
-Both make the intervals of :func:`interval_halfwidth` conservative, not narrow.
+it nears 1 the beam bounds the shift and the tails are lighter than ``X``'s: the Monte Carlo
+table of :func:`shift_quantiles` holds that regime, used with ``beam_sigma=``), and a body of
+many comparable scatterers (one dominant scatterer, as a car's specular face, glints less:
+the intervals of :func:`interval_halfwidth` are then conservative, too wide).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import json
 import math
 from importlib import resources
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
@@ -277,7 +279,6 @@ def shift_quantiles(
 
 def _body_draws(key, idx: np.ndarray, scatterers: int):
     """Azimuth offsets and phases of draws ``idx``, each from ``fold_in(key, draw)``."""
-    import jax
 
     def one(i):
         kd, kp = jax.random.split(jax.random.fold_in(key, i))

@@ -202,12 +202,18 @@ def interval_halfwidth(
         raise ValueError(f"sd is {sd!r} and scale {scale!r}: expected >= 0, scale finite")
     unknown = (np.isnan(sd) | np.isnan(scale)).ravel()
     s, g = np.where(unknown, 0.0, sd.ravel()), np.where(unknown, 0.0, scale.ravel())
-    if beam_sigma is not None:
-        if not (math.isfinite(beam_sigma) and beam_sigma > 0.0):
-            raise ValueError(f"beam_sigma is {beam_sigma!r}, expected a width > 0")
+    if beam_sigma is None:
+        out = _mixture_halfwidth(s, g, level)
+    elif math.isfinite(beam_sigma) and beam_sigma > 0.0:
         out = _table_halfwidth(s, g[:, None] * shift_levels(g / (2.0 * beam_sigma)), level)
-        out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
-        return out.reshape(sd.shape)
+    else:
+        raise ValueError(f"beam_sigma is {beam_sigma!r}, expected a width > 0")
+    out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
+    return out.reshape(sd.shape)
+
+
+def _mixture_halfwidth(s: np.ndarray, g: np.ndarray, level: float) -> np.ndarray:
+    """The interval of noise ``N(0, s^2)`` plus ``g X``, ``X`` as a Gaussian scale mixture."""
     u = (np.arange(_GRID) + 0.5) / _GRID
     e = -np.log1p(-u)  # equal-probability draws of E
     var = s[:, None] ** 2 + g[:, None] ** 2 / (2.0 * e[None, :])
@@ -219,9 +225,7 @@ def interval_halfwidth(
     tail = 1.0 - 0.25 * (1.0 - level)
     hi = _bisect(covered, level, float(special.ndtri(tail)) * s + g * float(quantile(tail)))
     exact = g * float(quantile(0.5 + 0.5 * level))  # sd = 0: X's own quantile
-    out = np.where(s > 0.0, hi, exact)
-    out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
-    return out.reshape(sd.shape)
+    return np.where(s > 0.0, hi, exact)
 
 
 # --- the saturated regime: the shift when the beam bounds it, by Monte Carlo --------------

@@ -21,7 +21,8 @@ receivers averaged), held at the previous pass's estimate so the weights do not 
 The steps:
 
 1. starts: the detections (default: the union of :func:`estimators.morph.detect_map` and
-   :func:`estimators.cfar.detect_cfar`, merged within a bin and a degree), read off the map's
+   :func:`estimators.cfar.detect_cfar`, with a background also the matched filter's
+   :func:`estimators.matched.detect_matched`, merged within a bin and a degree), read off the map's
    own axes and converted to physical range and angle (:func:`rotsim.expected.physical_axes`),
    those within a bin and 2 deg of an earlier one merged into it (two starts on one target,
    each solved with the other held, both wander off it);
@@ -94,6 +95,7 @@ __all__ = [
     "RESULT_NAMES",
     "Background",
     "FitSolution",
+    "check_background",
     "correlation_area",
     "fit_map",
     "initial_detections",
@@ -156,18 +158,23 @@ def map_data(ds: xr.Dataset) -> tuple[np.ndarray, int]:
 
 def initial_detections(ds: xr.Dataset, background: xr.Dataset | None = None) -> pd.DataFrame:
     """Union of the morphological and CFAR detections, merged within a bin and a degree; with
-    a ``background`` map, also CFAR on the map less the background (its power subtracted).
+    a ``background`` map, also CFAR on the map less the background (its power subtracted) and
+    the matched filter's (:func:`estimators.matched.detect_matched`, z >= 4).
 
     The subtracted map alone is not enough: a faint target beside a bright static return
     loses to the return's own fluctuation there, which the plain map's CFAR (whose training
-    cells hold the return) still passes. The fit drops the starts its model's background
-    explains."""
+    cells hold the return) still passes. The matched filter finds the targets too weak for
+    any pixel (a person at 15-20 m), and it needs the background: without one, the static
+    returns' texture is not the noise its threshold is set for. The fit drops the starts its
+    model's background explains."""
     from estimators.cfar import detect_cfar
+    from estimators.matched import detect_matched
     from estimators.morph import detect_map
 
     parts = [detect_map(ds), detect_cfar(ds)]
     if background is not None:
         parts.append(detect_cfar(ds, background=background))
+        parts.append(detect_matched(ds, background=background))
     parts = [p[["range_m", "angle_deg"]] for p in parts]
     det = pd.concat(parts, ignore_index=True).to_numpy(dtype=float).reshape(-1, 2)
     dr = float(np.median(np.diff(ds["range_m"].values)))
@@ -202,13 +209,9 @@ def _config_radar(ds: xr.Dataset, name: str) -> dict:
         ) from err
 
 
-def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = None) -> Background:
-    """The static background of ``ds``'s site from ``empty``, a map of it without targets.
-
-    ``empty`` must be the same kind of map: same mode, same axes and the same stored radar
-    configuration (the sweep it was made with); its receivers are averaged like ``ds``'s.
-    Raises ValueError naming what differs.
-    """
+def check_background(ds: xr.Dataset, empty: xr.Dataset) -> None:
+    """Raise ValueError unless ``empty`` is a map of ``ds``'s site made with the same sweep:
+    the same mode, the same axes and the same stored radar configuration."""
     check_map(empty, "background")
     check_map(ds, "ds")
     mode = str(ds.attrs.get("mode"))
@@ -232,6 +235,17 @@ def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = 
             f"background was made with another radar configuration: {', '.join(differ)} differ "
             f"({first} is {theirs.get(first)!r}, ds has {mine.get(first)!r})"
         )
+
+
+def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = None) -> Background:
+    """The static background of ``ds``'s site from ``empty``, a map of it without targets.
+
+    ``empty`` must be the same kind of map: same mode, same axes and the same stored radar
+    configuration (the sweep it was made with); its receivers are averaged like ``ds``'s.
+    Raises ValueError naming what differs.
+    """
+    check_background(ds, empty)
+    mode = str(ds.attrs.get("mode"))
     radar = map_radar(ds, radar)
     window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
     values, n_rx = map_data(empty)

@@ -65,6 +65,15 @@ took 153 s per Table 2 case (21 targets, a 52,000 x 84 Jacobian per step) on 2 c
 a few seconds for the vmapped blocks. Where windows overlap strongly the blocks' covariances
 leave out the targets' cross-correlation.
 
+Every solve is boxed: its range within its window's bins, its angle within its window
+widened by a quarter of its span (and within the sweep widened by one beamwidth, the
+posterior's prior), its RCS under 80 dBsm. Levenberg-Marquardt has no bounds, so the box is
+a wall in the residuals (100 per bin, degree or dB beyond it, nothing inside, so it changes
+neither an inside optimum nor its covariance). Without it a start could walk out of the map
+and grow without limit: a target beyond the last bin or far outside the sweep, seen through
+the window's range side lobes or the beam's Gaussian tail, is a smooth ramp that soaks up a
+misfit, and its side lobes then drown every other target (Table 2's car at 21 m was lost so).
+
 A fit is reported as poor (``fit_ok`` False in the table) when its result code is not
 ``successful``, its window's chi-square per degree of freedom exceeds ``max_chi2_dof``, or the
 target left its window; the numbers are still returned, never silently replaced.
@@ -86,7 +95,7 @@ import pandas as pd
 import xarray as xr
 
 from rotsim import config as cfgmod
-from rotsim import expected
+from rotsim import expected, geometry
 from rotsim.dataset import check_map
 from rotsim.signal import Radar
 
@@ -129,6 +138,8 @@ DEAD_RCS_DB = -200.0  # padding targets: no power to speak of
 PARAMS = 4  # range, angle, rcs, log floor
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
 NEIGHBOURS = 8  # targets summed in each window's model: its own and the 7 nearest
+RCS_BOX_DB = (-80.0, 80.0)  # the RCS a fit may reach, and the posterior's prior
+WALL = 100.0  # residual per degree (dB) a solve goes beyond its box: a wall for LM
 
 
 def map_radar(ds: xr.Dataset, radar: Radar | None = None) -> Radar:
@@ -194,10 +205,18 @@ class Background:
     it to every target's power (static returns and targets add in power, as the targets do).
     ``variance``: the variance of the background map's receivers' mean about that expectation,
     added to the model's: the background is itself one noisy sweep.
+    ``offset``: the background map less the expected map of ``power`` (map units), added to
+    the model's mean. It is 0 where the map inverts, and negative where the empty map's noise
+    put it under the floor's mean: no power has so low a mean, so ``power`` is 0 there and
+    the model, without the offset, would sit above the empty map by the noise's negative
+    part (0.8 of its SD on average, over about half the map). That bias hid targets one SD
+    over the floor (persons at 20 m): with the offset a target-free model is the empty map
+    itself, as the matched filter's subtraction is.
     """
 
     power: np.ndarray  # (angle, range) of the mode's map
     variance: np.ndarray
+    offset: np.ndarray
 
 
 def _config_radar(ds: xr.Dataset, name: str) -> dict:
@@ -254,8 +273,12 @@ def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = 
     leak = expected.leakage_power(radar, window if mode == "calibrated" else "rect")[fft_bins]
     var = expected.map_from_power(radar, total, mode=mode, window_name=window).variance / n_rx
     # zeroed bins (value 0) invert to no power, so they clip to zero with the rest
-    power = total - leak[None, :]
-    return Background(np.maximum(np.asarray(power), 0.0), np.asarray(var))
+    power = np.maximum(np.asarray(total - leak[None, :]), 0.0)
+    again = expected.map_from_power(
+        radar, jnp.asarray(power) + leak[None, :], mode=mode, window_name=window
+    ).mean
+    offset = np.asarray(values, dtype=np.float32) - np.asarray(again, dtype=np.float32)
+    return Background(power, np.asarray(var), offset)
 
 
 @dataclass(frozen=True)
@@ -288,16 +311,25 @@ class _Problem(eqx.Module):
     mode: str = eqx.field(static=True)
     window_name: str = eqx.field(static=True)
     rx: int = eqx.field(static=True)
-    # the site's static returns (signal power per pixel of the whole map, leakage apart) and
-    # the variance the background map's own noise adds to the model there (see Background;
-    # zeros without one: make_problem)
+    # the site's static returns (signal power per pixel of the whole map, leakage apart), the
+    # variance the background map's own noise adds to the model there and the offset of the
+    # map under the floor (see Background; zeros without one: make_problem)
     background: jax.Array
     background_var: jax.Array
+    background_offset: jax.Array
+    # the box of angle_box(): beyond it, outside its window (window_box) or above
+    # RCS_BOX_DB a solve meets a wall. A target far outside, seen through the beam's
+    # Gaussian tail or beyond the map's last bin with an enormous RCS, is a smooth ramp
+    # that can soak up a misfit: solves once walked to 338 deg and 292 dBsm, and to 26.8 m
+    # (the map's edge) and 80 dBsm, and their range side lobes drowned the other targets
+    angle_lo: float = eqx.field(static=True)
+    angle_hi: float = eqx.field(static=True)
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
         ``nb`` (the window's own target and its nearest neighbours)."""
-        mean, var = self.from_power(self.window_power(theta[nb], frames, bins), log_floor, bins)
+        power = self.window_power(theta[nb], frames, bins)
+        mean, var = self.from_power(power, log_floor, frames, bins)
         return mean, var + self.background_var[frames[:, None], bins[None, :]]
 
     def window_power(self, theta, frames, bins, leakage=True):
@@ -316,8 +348,9 @@ class _Problem(eqx.Module):
             power = power + self.background[frames[:, None], bins[None, :]]
         return power
 
-    def from_power(self, power, log_floor, bins):
-        """Mean and variance of the receivers' mean map from a window's signal power."""
+    def from_power(self, power, log_floor, frames, bins):
+        """Mean and variance of the receivers' mean map from a window's signal power (the
+        mean with the background's offset)."""
         m = expected.map_from_power(
             self.radar,
             power,
@@ -326,19 +359,58 @@ class _Problem(eqx.Module):
             floor_scale=jnp.exp(log_floor),
             bins=bins,
         )
-        return m.mean, m.variance / self.rx
+        return m.mean + self.background_offset[frames[:, None], bins[None, :]], m.variance / self.rx
 
     def residuals(self, free, args):
         """Weighted residuals of target ``t``'s window with only its parameters free."""
         theta, t, frames, bins, nb, data, weight = args
         th = theta.at[t, :3].set(free[:3])
         mean, _ = self.window_model(th, free[3], frames, bins, nb)
-        return ((data - mean) * weight).ravel()
+        (r_lo, r_hi), (a_lo, a_hi) = self.window_box(frames, bins)
+        dr = cfgmod.range_bin(self.radar.config)
+        rng, angle, rcs = free[0], free[1], free[2]
+        beyond = jnp.stack(
+            [
+                (jnp.maximum(rng - r_hi, 0.0) + jnp.maximum(r_lo - rng, 0.0)) / dr,
+                jnp.maximum(angle - a_hi, 0.0) + jnp.maximum(a_lo - angle, 0.0),
+                jnp.maximum(rcs - RCS_BOX_DB[1], 0.0),
+            ]
+        )
+        return jnp.concatenate([((data - mean) * weight).ravel(), WALL * beyond])
+
+    def window_box(self, frames, bins):
+        """Where a solve in this window may go: the window's range bins, and its angles
+        widened by a quarter of its span on each side (what fit_ok calls inside), within
+        angle_box()."""
+        cfg = self.radar.config
+        _, fft_bins = expected.map_bins(cfg, self.mode, bins)
+        dr = cfgmod.range_bin(cfg)
+        ang = geometry.frame_centre_boresight_deg(cfg)[frames]
+        a0, a1 = jnp.min(ang), jnp.max(ang)
+        slack = 0.25 * (a1 - a0)
+        return (
+            (jnp.min(fft_bins) * dr, jnp.max(fft_bins) * dr),
+            (jnp.maximum(a0 - slack, self.angle_lo), jnp.minimum(a1 + slack, self.angle_hi)),
+        )
 
     def weights(self, theta, log_floor, frames, bins, nb, mismatch):
         _, var = self.window_model(theta, log_floor, frames, bins, nb)
         live = var > 0
         return jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0) + mismatch), 0.0)
+
+
+def beamwidth_deg(radar: Radar) -> float:
+    """The beam's azimuth HPBW (45 deg for a beam that does not say)."""
+    hpbw = getattr(radar.beam, "hpbw_az_deg", None)
+    return float(hpbw) if hpbw is not None else 45.0
+
+
+def angle_box(radar: Radar) -> tuple[float, float]:
+    """Where a target's azimuth may be: the sweep widened by one beamwidth on each side (a
+    target just outside is still seen through the beam)."""
+    cfg = radar.config
+    lo = float(cfg.start_deg) - beamwidth_deg(radar)
+    return lo, float(cfg.start_deg) + float(cfg.fov_deg) + beamwidth_deg(radar)
 
 
 def make_problem(
@@ -348,14 +420,19 @@ def make_problem(
     ``background`` when there is one; without, a background of zeros: one pytree structure,
     so a fit with and one without a background share their compiled solvers."""
     if background is None:
-        background = Background(np.zeros(shape, np.float32), np.zeros(shape, np.float32))
+        zeros = np.zeros(shape, np.float32)
+        background = Background(zeros, zeros, zeros)
+    angle_lo, angle_hi = angle_box(radar)
     return _Problem(
+        angle_lo=angle_lo,
+        angle_hi=angle_hi,
         radar=radar,
         mode=mode,
         window_name=window_name,
         rx=rx,
         background=jnp.asarray(background.power, jnp.float32),
         background_var=jnp.asarray(background.variance, jnp.float32),
+        background_offset=jnp.asarray(background.offset, jnp.float32),
     )
 
 
@@ -1081,7 +1158,7 @@ def _rcs_grid(problem, theta, held, log_floor, grid, offsets, win_f, win_b, win_
             return problem.window_power(row[None], f, b, leakage=False)
 
         def chi2(u, rcs):
-            mean, _ = problem.from_power(others + 10.0 ** (rcs / 10.0) * u, log_floor[t], b)
+            mean, _ = problem.from_power(others + 10.0 ** (rcs / 10.0) * u, log_floor[t], f, b)
             return jnp.sum(((data[t] - mean) * weight[t]) ** 2)
 
         units = jax.vmap(unit)(offsets)

@@ -73,7 +73,7 @@ POSTERIOR_COLUMNS = [
     "acceptance",
     "ess",
 ]
-RCS_PRIOR_DB = (-80.0, 80.0)
+RCS_PRIOR_DB = fitmod.RCS_BOX_DB
 # differential-evolution moves: on the fitted scenes' posteriors (range, angle, RCS and floor
 # strongly correlated) their autocorrelation time was 35 steps against 84 for emcee's default
 # stretch move (12 parameters, 26 walkers)
@@ -267,7 +267,7 @@ class _GroupPosterior(eqx.Module):
             power = self.held[g] + self.problem.window_power(
                 own, self.win_f[g], self.win_b[g], leakage=False
             )
-            mean, _ = self.problem.from_power(power, q[g, 3], self.win_b[g])
+            mean, _ = self.problem.from_power(power, q[g, 3], self.win_f[g], self.win_b[g])
             return jnp.sum(((self.data[g] - mean) * self.weight[g]) ** 2)
 
         chi2 = jnp.sum(jax.vmap(one)(jnp.arange(q.shape[0])))
@@ -401,11 +401,6 @@ def _groups(win: fitmod.Windows, fisher: np.ndarray | None = None) -> list[list[
     return list(out.values())
 
 
-def _beamwidth_deg(radar: Radar) -> float:
-    hpbw = getattr(radar.beam, "hpbw_az_deg", None)
-    return float(hpbw) if hpbw is not None else 45.0
-
-
 def sample_posterior(
     ds: xr.Dataset,
     solution: fitmod.FitSolution,
@@ -474,8 +469,7 @@ def sample_posterior(
     win = solution.windows
     win_n_all = fitmod._neighbours(params, real, window_m, window_deg)
     theta = jnp.asarray(params[:, :3])
-    fov_lo = float(cfg.start_deg) - _beamwidth_deg(radar)
-    fov_hi = float(cfg.start_deg) + float(cfg.fov_deg) + _beamwidth_deg(radar)
+    fov_lo, fov_hi = fitmod.angle_box(radar)
     dr = float(cfgmod.range_bin(cfg))
     rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
     # every window, padded: its frames, bins, neighbours and the fit's log floor

@@ -4,6 +4,7 @@ failure reports and input errors."""
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
@@ -230,6 +231,81 @@ def test_a_background_map_holds_the_static_returns_and_keeps_the_targets():
     want = np.array([[8.05, 20.0], [11.1, 50.0]])  # at the antenna's height: slant = ground
     np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.1)
     np.testing.assert_array_less(np.abs(got[:, 1] - want[:, 1]), 2.0)
+
+
+def test_a_target_free_model_with_a_background_is_the_empty_map():
+    """The background's offset: with every target dead and the floor at the noise model's, the
+    model's mean is the empty map itself on every pixel, the half under the floor's mean too
+    (without the offset those sat above it by the noise's negative part)."""
+    radar = Radar(config=CFG)
+    static = expected.MapTargets(range_m=9.0, angle_deg=30.0, rcs_dbsm=0.0)
+    ds = expected.sample_map(radar, static, jax.random.key(41))
+    empty = expected.sample_map(radar, static, jax.random.key(42))
+    bg = fit.site_background(ds, empty, radar=radar)
+    values, n_rx = fit.map_data(empty)
+    problem = fit.make_problem(radar, "reference", "hann", n_rx, bg, values.shape)
+    frames, bins = np.arange(values.shape[0]), np.arange(values.shape[1])
+    dead = np.array([[10.0, 0.0, fit.DEAD_RCS_DB]])
+    mean, _ = problem.window_model(dead, 0.0, frames, bins, np.array([0]))
+    np.testing.assert_allclose(np.asarray(mean), values, rtol=2e-5, atol=1e-7)
+    assert np.mean(bg.offset < 0) > 0.3  # the empty map under the floor's mean: about half
+
+
+def test_a_solve_meets_a_wall_outside_its_window_and_box():
+    """The wall: nothing inside the window's box, WALL per bin, degree and dB beyond it; the
+    box is the window's range bins and its angles widened by a quarter span, within the sweep
+    widened by one beamwidth."""
+    radar = Radar(config=CFG)
+    ds, _ = model_map(seed=3)
+    values, n_rx = fit.map_data(ds)
+    problem = fit.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
+    pr, pa = expected.physical_axes(CFG, "reference")
+    frames, bins = np.arange(40, 81), np.arange(30, 39)
+    (r_lo, r_hi), (a_lo, a_hi) = (tuple(map(float, x)) for x in problem.window_box(frames, bins))
+    assert (r_lo, r_hi) == pytest.approx((pr[30], pr[38]), rel=1e-5)
+    span = pa[80] - pa[40]
+    assert (a_lo, a_hi) == pytest.approx((pa[40] - span / 4, pa[80] + span / 4), rel=1e-4)
+    lo, hi = fit.angle_box(radar)
+    assert lo == pytest.approx(CFG.start_deg - fit.beamwidth_deg(radar))
+    assert hi == pytest.approx(CFG.start_deg + CFG.fov_deg + fit.beamwidth_deg(radar))
+    theta = np.array([[float(pr[34]), float(pa[60]), 0.0]])
+    data = values[np.ix_(frames, bins)]
+    args = (jnp.asarray(theta), 0, frames, bins, np.array([0]), data, np.ones_like(data))
+    dr = float(pr[1] - pr[0])
+
+    def wall(free):
+        return np.asarray(problem.residuals(np.asarray(free, float), args))[-3:]
+
+    np.testing.assert_array_equal(wall([pr[34], pa[60], 10.0, 0.0]), 0.0)
+    np.testing.assert_allclose(wall([r_hi + 2 * dr, pa[60], 0.0, 0.0]), [200.0, 0, 0], atol=0.05)
+    np.testing.assert_allclose(wall([pr[34], a_lo - 1.5, 0.0, 0.0]), [0, 150.0, 0], atol=0.05)
+    np.testing.assert_allclose(wall([pr[34], pa[60], 83.0, 0.0]), [0, 0, 300.0], atol=0.05)
+
+
+def test_a_weak_target_is_kept_with_a_background():
+    """A target one noise SD over the floor at its brightest pixel beside a static return,
+    deflection about 9 against the empty map: the fit with the background keeps it, within
+    0.2 m and 4 deg, and nothing else. (On this small map it passes without the background's
+    offset too; on the Table 2 maps the offset is what keeps such targets, see the README.)"""
+    from estimators.crb import deflection
+
+    radar = Radar(config=CFG)
+    static = expected.MapTargets(range_m=9.0, angle_deg=30.0, rcs_dbsm=0.0)
+    weak = (12.0, 45.0, -5.0)
+    d = deflection(radar, [expected.scatterers(CFG, expected.MapTargets(*weak))], background=True)
+    assert 6.0 < d[0] < 12.0, d
+    both = expected.MapTargets(
+        range_m=np.array([9.0, weak[0]]),
+        angle_deg=np.array([30.0, weak[1]]),
+        rcs_dbsm=np.array([0.0, weak[2]]),
+    )
+    ds = expected.sample_map(radar, both, jax.random.key(43))
+    empty = expected.sample_map(radar, static, jax.random.key(44))
+    sol = fit.fit_map(ds, radar=radar, background=empty)
+    got = np.stack([sol.range_m, sol.angle_deg], 1)
+    near = (np.abs(got[:, 0] - weak[0]) < 0.2) & (np.abs(got[:, 1] - weak[1]) < 4.0)
+    assert near.sum() == 1, got
+    assert sol.count == 1  # the static return is the background's
 
 
 def test_a_background_from_another_sweep_is_refused_naming_what_differs():

@@ -11,18 +11,31 @@ the second term the information in the variance (small: v changes little with a 
 bound on each parameter's SD is ``sqrt((F^-1)_ii)``: it depends on the configuration (chirp
 slope and samples through the range bin, frames and FoV through the angle bin, beamwidth), the
 target's RCS and range (SNR), and the other targets nearby.
+
+The same model bounds detection. A target's *deflection* ``D = sqrt(sum (m - m0)^2 / v0)``
+(``m0``, ``v0``: the map's mean and variance without it) is the mean of the best statistic
+for it, the matched filter's ``z`` (:mod:`estimators.matched`), whose null is standard normal;
+``D^2`` is the chi-square drop the fit's test asks for (25 at 5 sigma). A fluctuating target
+(Swerling I or III: its power drawn once per sweep) has ``z`` about ``D X``, ``X`` its power
+factor, so one sweep detects it at threshold ``z`` with probability
+``E_X[Phi(D X - z)]`` (:func:`detection_probability`): what no detector on that map can beat.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy import integrate, special
 
 from rotsim import expected
 from rotsim.signal import Radar
+from rotsim.targets import SWERLING, Scatterers
 
-__all__ = ["cramer_rao"]
+__all__ = ["cramer_rao", "deflection", "detection_probability"]
 
 
 def cramer_rao(
@@ -100,3 +113,117 @@ def cramer_rao(
     cov = np.linalg.inv(fisher)
     sd = np.sqrt(np.diag(cov)).reshape(t, 3)
     return {"range_m": sd[:, 0], "angle_deg": sd[:, 1], "rcs_db": sd[:, 2], "fisher": fisher}
+
+
+def deflection(
+    radar: Radar,
+    targets: Sequence[Scatterers],
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    rx: int | None = None,
+    floor_scale: float = 1.0,
+    background: bool = False,
+) -> np.ndarray:
+    """Each target's deflection ``sqrt(sum (m - m0)^2 / v0)`` on the expected map of all.
+
+    Parameters
+    ----------
+    radar : Radar
+        Configuration, beam, leakage and noise.
+    targets : sequence of Scatterers
+        One scatterer set per target (:func:`rotsim.targets.scene_scatterers` of each body,
+        or :func:`rotsim.expected.scatterers` of points), at their mean RCS.
+    mode, window_name : str
+        Map mode and window, as :func:`rotsim.expected.expected_map`.
+    rx : int, optional
+        Receivers averaged (default: the configuration's).
+    floor_scale : float
+        Multiplies the noise floor.
+    background : bool
+        The map is compared with an empty-site map of its own noise (``--background``): the
+        variance doubles, the deflection falls by sqrt(2).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (targets,).
+
+    Examples
+    --------
+    >>> from rotsim.config import RadarConfig
+    >>> radar = Radar(config=RadarConfig(frames=200, fov_deg=90.0, chirps=16))
+    >>> pt = expected.scatterers(radar.config, expected.MapTargets(12.0, 45.0, rcs_dbsm=0.0))
+    >>> d = deflection(radar, [pt])
+    >>> bool(d[0] > 5.0), bool(deflection(radar, [pt], background=True)[0] < d[0])
+    (True, True)
+    """
+    n_rx = radar.config.rx if rx is None else int(rx)
+    if n_rx < 1:
+        raise ValueError(f"rx is {rx!r}, expected an integer >= 1")
+    if len(targets) == 0:
+        return np.zeros(0)
+    powers = [
+        np.asarray(
+            expected.scatterer_power(radar, t, mode=mode, window_name=window_name, leakage=False),
+            dtype=np.float64,
+        )
+        for t in targets
+    ]
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = expected.map_bins(radar.config, mode, None)
+    leak = np.asarray(expected.leakage_power(radar, win)[fft_bins], dtype=np.float64)[None, :]
+    total = leak + sum(powers)
+
+    def moments(signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = expected.map_from_power(
+            radar, jnp.asarray(signal), mode=mode, window_name=window_name, floor_scale=floor_scale
+        )
+        var = np.asarray(m.variance, dtype=np.float64) / n_rx * (2.0 if background else 1.0)
+        return np.asarray(m.mean, dtype=np.float64), var
+
+    mean, _ = moments(total)
+    out = np.zeros(len(powers))
+    for i, p in enumerate(powers):
+        m0, v0 = moments(total - p)
+        live = v0 > 0
+        out[i] = math.sqrt(float(np.sum((mean - m0)[live] ** 2 / v0[live])))
+    return out
+
+
+def _power_density(swerling: int):
+    """Density of a Swerling case's power factor (mean 1)."""
+    if swerling == 1:
+        return lambda x: math.exp(-x)
+    return lambda x: 4.0 * x * math.exp(-2.0 * x)  # III: Gamma(2) / 2
+
+
+def detection_probability(d: object, *, z: float = 5.0, swerling: int = 0) -> np.ndarray:
+    """Probability that a target of deflection ``d`` reaches ``z`` on one map.
+
+    The statistic is normal with unit variance about ``d X``; ``X`` is 1 (Swerling 0) or the
+    sweep's power factor, Exp(1) (I) or Gamma(2)/2 (III), the draws of
+    :func:`rotsim.signal.swerling_factors`. The mean grows with ``X`` as the power does at
+    low SNR, where the probability is decided.
+
+    Examples
+    --------
+    >>> p = detection_probability([5.0, 20.0], z=5.0, swerling=1)
+    >>> [round(float(v), 3) for v in p]
+    [0.375, 0.78]
+    """
+    if swerling not in SWERLING:
+        raise ValueError(f"swerling is {swerling!r}, expected one of {SWERLING}")
+    if isinstance(z, bool) or not isinstance(z, (int, float)) or not math.isfinite(z):
+        raise ValueError(f"z is {z!r}, expected a finite threshold")
+    arr = np.asarray(d, dtype=np.float64)
+    if np.any(~np.isfinite(arr) | (arr < 0)):
+        raise ValueError(f"d holds {arr[~np.isfinite(arr) | (arr < 0)][:3]}, expected >= 0")
+    if swerling == 0:
+        return special.ndtr(arr - z)
+    density = _power_density(swerling)
+    out = [
+        integrate.quad(lambda x, di=di: special.ndtr(di * x - z) * density(x), 0.0, np.inf)[0]
+        for di in arr.ravel()
+    ]
+    return np.asarray(out).reshape(arr.shape)

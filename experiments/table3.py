@@ -39,6 +39,7 @@ import jax
 import numpy as np
 import pandas as pd
 
+from estimators import crb
 from estimators.fit import INTERVAL_COLUMNS
 from experiments import metrics
 from rotsim import jaxcache, maps, signal
@@ -72,7 +73,9 @@ PAPER = {
 PAPER_ANGLE_BINS = {"<3": 29, "3-6": 29, "6-10": 45, ">10": 17}
 TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
-METHODS = ("morph", "cfar", "fit", "posterior")
+# the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
+DETECT_Z = 5.0
+METHODS = ("morph", "cfar", "matched", "fit", "posterior")
 ESTIMATE_TAG = (
     0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
 )
@@ -123,6 +126,10 @@ def estimate(
         from estimators.cfar import detect_cfar
 
         return detect_cfar(ds, background=background)
+    if method == "matched":
+        from estimators.matched import detect_matched
+
+        return detect_matched(ds, background=background)
     if method in ("fit", "posterior"):
         from estimators.refine import detect_refined
 
@@ -178,6 +185,14 @@ def score_case(
             glint=glint,
         )
     t = truth(scene)
+    bodies = list(scene.targets)
+    deflection = crb.deflection(
+        scene.radar, [scene_scatterers([b]) for b in bodies], background=background
+    )
+    p_detect = [
+        float(crb.detection_probability(d, z=DETECT_Z, swerling=b.swerling))
+        for d, b in zip(deflection, bodies, strict=True)
+    ]
     truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
     est_xy = det[["range_m", "angle_deg"]].to_numpy(dtype=float).reshape(-1, 2)
     pairs, miss, false = metrics.match(truth_xy, est_xy, gate_m=GATE_M, gate_deg=GATE_DEG)
@@ -196,6 +211,8 @@ def score_case(
                 "est_range_m": None if j is None else round(float(est_xy[j, 0]), 4),
                 "est_angle_deg": None if j is None else round(float(est_xy[j, 1]), 4),
                 "matched": j is not None,
+                "deflection": round(float(deflection[i]), 3),
+                "p_detect": round(p_detect[i], 4),
                 **{
                     col: None if j is None else _cell(det[col].iloc[j])
                     for col in UNCERTAINTY_COLUMNS
@@ -239,7 +256,7 @@ def run(
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if source not in ("figure", "map"):
         raise ValueError(f"input is {source!r}, expected 'figure' or 'map'")
-    if method in ("fit", "posterior") and source != "map":
+    if method in ("matched", "fit", "posterior") and source != "map":
         raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
     if background and method == "morph":
         raise ValueError("--background: the morphological method has no background step")
@@ -342,6 +359,7 @@ def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> d
         "targets": n_truth,
         "matched": int(matched.sum()),
         "detection_rate": float(matched.mean()) if n_truth else 0.0,
+        "detectable": _detectable(df),
         "false_alarms": int(false_alarms.sum()),
         "false_alarms_per_case": float(false_alarms.mean()) if len(cases) else 0.0,
         "gospa_total": float(np.sum(np.asarray(cases["gospa"], dtype=float))),
@@ -359,6 +377,21 @@ def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> d
     figures(out, df)
     print(report(summary, t3))
     return summary
+
+
+def _detectable(df: pd.DataFrame) -> dict | None:
+    """The detection bound: how many targets one sweep can show at z >= DETECT_Z (the sum of
+    their probabilities under their Swerling fading) and how many stand above it on average
+    (deflection >= DETECT_Z), against how many were matched."""
+    if "p_detect" not in df:
+        return None
+    p = np.asarray(df["p_detect"], dtype=float)
+    return {
+        "z": DETECT_Z,
+        "expected": round(float(p.sum()), 2),
+        "mean_above": int(np.sum(np.asarray(df["deflection"], dtype=float) >= DETECT_Z)),
+        "of": len(df),
+    }
 
 
 def interval_coverage(df: pd.DataFrame) -> dict | None:
@@ -401,6 +434,13 @@ def report(summary: dict, t3: pd.DataFrame) -> str:
         )
         lines.append(
             f"{'':6s} {'paper':6s} " + " ".join(f"{PAPER[name][c]:9.4f}" for c in STAT_COLUMNS)
+        )
+    bound = summary.get("detectable")
+    if bound is not None:
+        lines.append(
+            f"detection bound (z >= {bound['z']:g} on one sweep, Swerling fading, model noise "
+            f"only): {bound['expected']:.1f} of {bound['of']} expected detectable, "
+            f"{bound['mean_above']} above it at their mean RCS; matched {summary['matched']}"
         )
     b = summary["angle_error_bins"]
     lines.append(

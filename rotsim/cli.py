@@ -89,10 +89,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
     e.add_argument(
         "--method",
-        choices=("morph", "cfar", "fit", "posterior"),
+        choices=("morph", "cfar", "matched", "fit", "posterior"),
         default="morph",
-        help="fit/posterior refine the detections: the physics model on maps, the local model "
-        "(estimators.local_fit) on images",
+        help="matched: the beam-matched filter (maps only); fit/posterior refine the "
+        "detections: the physics model on maps, the local model (estimators.local_fit) on images",
     )
     e.add_argument("--out", required=True, type=Path, help="detections.csv (a PNG goes beside it)")
     e.add_argument(
@@ -127,14 +127,16 @@ def _parser() -> argparse.ArgumentParser:
         "--background",
         type=Path,
         metavar="EMPTY.nc",
-        help="a map of the same site without targets, same sweep: CFAR subtracts it, the fit "
-        "and the posterior hold its static returns in their model",
+        help="a map of the same site without targets, same sweep: CFAR and the matched filter "
+        "subtract it, the fit and the posterior hold its static returns in their model",
     )
     _add_glint(e)
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
-    t.add_argument("--method", choices=("morph", "cfar", "fit", "posterior"), default="morph")
+    t.add_argument(
+        "--method", choices=("morph", "cfar", "matched", "fit", "posterior"), default="morph"
+    )
     t.add_argument(
         "--input",
         choices=("figure", "map"),

@@ -247,7 +247,7 @@ def _looks_like_packets(head: np.ndarray) -> bool:
 
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-METHODS = ("morph", "cfar", "fit", "posterior")
+METHODS = ("morph", "cfar", "matched", "fit", "posterior")
 
 
 def estimate_file(
@@ -272,9 +272,11 @@ def estimate_file(
     the morphological detections (the default beam's HPBW fixed). ``corner``: with the
     posterior, also write a corner plot of that detection (0-based) beside the table.
     ``background``: a map.nc of the same site without targets, made with the same sweep (an
-    empty-scene recording): CFAR subtracts it, the fit and the posterior hold it in their model
-    (:func:`estimators.fit.fit_map`). ``glint``: a :class:`rotsim.glint.Spread`, the bodies'
-    size, for the fit's and the posterior's glint-aware intervals on maps.
+    empty-scene recording): CFAR and the matched filter (:mod:`estimators.matched`) subtract
+    it, the fit and the posterior hold it in their model (:func:`estimators.fit.fit_map`).
+    ``glint``: a :class:`rotsim.glint.Spread`, the bodies' size, for the fit's and the
+    posterior's glint-aware intervals on maps. ``matched`` (the beam-matched filter) needs a
+    map: its template is the stored radar's response.
     A map without targets yields an empty table, not an error.
     """
     from rotsim.dataset import load_map
@@ -297,11 +299,16 @@ def estimate_file(
             f"--glint is for maps (.nc) with --method fit or posterior (got {src.name} with "
             f"--method {method})"
         )
+    if method == "matched" and suffix != ".nc":
+        raise ValueError(
+            f"--method matched is for maps (.nc): its template is the stored radar's response, "
+            f"and {src.name} is an image with no radar configuration"
+        )
     empty = None
     if background is not None:
         if suffix != ".nc" or method == "morph":
             raise ValueError(
-                "--background is for maps (.nc) with --method cfar, fit or posterior "
+                "--background is for maps (.nc) with --method cfar, matched, fit or posterior "
                 f"(got {src.name} with --method {method}): the paper's method has no such step"
             )
         empty = load_map(background)
@@ -361,6 +368,10 @@ def estimate_file(
             )
             if corner_png is not None:
                 paths["corner"] = corner_png
+        elif method == "matched":
+            from estimators.matched import detect_matched
+
+            det = detect_matched(ds, background=empty)
         else:
             from estimators.cfar import detect_cfar
 

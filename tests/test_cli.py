@@ -74,6 +74,7 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     import pandas as pd
 
     from rotsim.dataset import save_map
+    from rotsim.expected import labels_to_physical
 
     sys.path.insert(0, str(Path(__file__).parent))
     from test_fit import TRUTH, model_map
@@ -124,6 +125,20 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     assert main([*args, "--method", "morph", "--out", str(tmp_path / "z.csv")]) == 2
     assert "the paper's method has no such step" in capsys.readouterr().err
     assert not (tmp_path / "z.csv").exists()
+    # the matched filter finds every target on the map (on the map's own axes, as CFAR); on
+    # an image, which has no radar to make its template from, it is refused
+    args = ["estimate", str(tmp_path / "m.nc"), "--method", "matched"]
+    assert main([*args, "--out", str(tmp_path / "mf.csv")]) == 0
+    mf = pd.read_csv(tmp_path / "mf.csv")
+    assert list(mf.columns) == ["range_m", "angle_deg", "z", "offset_bins"]
+    phys = labels_to_physical(still, mf[["range_m", "angle_deg"]].to_numpy())
+    for r, a, _ in TRUTH:
+        assert ((abs(phys[:, 0] - r) < 0.3) & (abs(phys[:, 1] - a) < 3.0)).any(), (r, a, mf)
+    assert (
+        main(["estimate", str(img), "--method", "matched", "--out", str(tmp_path / "i.csv")]) == 2
+    )
+    assert "--method matched is for maps (.nc)" in capsys.readouterr().err
+    assert not (tmp_path / "i.csv").exists()
 
 
 def test_estimate_fits_the_real_figure(tmp_path, shared_data, capsys):

@@ -55,3 +55,60 @@ def test_bound_falls_as_one_over_root_receivers_and_grows_with_range():
     assert far["angle_deg"][0] > 2 * four["angle_deg"][0]  # R^-4: 12 dB less signal
     with pytest.raises(ValueError, match="rx is 0"):
         crb.cramer_rao(radar, t, rx=0)
+
+
+def test_deflection_is_the_chi_square_of_each_target_against_the_rest():
+    """Two points: each one's deflection recomputed from expected_map with and without it."""
+    radar = Radar(config=CFG)
+    pts = expected.MapTargets(range_m=[8.1, 9.3], angle_deg=[12.0, 20.0], rcs_dbsm=[-5.0, 0.0])
+    got = crb.deflection(
+        radar,
+        [
+            expected.scatterers(CFG, expected.MapTargets(8.1, 12.0, -5.0)),
+            expected.scatterers(CFG, expected.MapTargets(9.3, 20.0, 0.0)),
+        ],
+    )
+    both = expected.expected_map(radar, pts)
+    for i, other in enumerate([(9.3, 20.0, 0.0), (8.1, 12.0, -5.0)]):
+        alone = expected.expected_map(radar, expected.MapTargets(*other))
+        var = np.asarray(alone.variance) / CFG.rx
+        live = var > 0
+        d = np.asarray(both.mean) - np.asarray(alone.mean)
+        want = np.sqrt(np.sum(d[live] ** 2 / var[live]))
+        assert got[i] == pytest.approx(want, rel=1e-4)
+    with_bg = crb.deflection(
+        radar, [expected.scatterers(CFG, expected.MapTargets(8.1, 12.0, -5.0))], background=True
+    )
+    alone = crb.deflection(radar, [expected.scatterers(CFG, expected.MapTargets(8.1, 12.0, -5.0))])
+    assert with_bg[0] == pytest.approx(alone[0] / np.sqrt(2.0), rel=1e-6)
+
+
+@pytest.mark.parametrize("swerling", [0, 1, 3])
+def test_detection_probability_against_seeded_draws(swerling):
+    """P(d X + N(0, 1) >= z) from 200,000 seeded draws of X (the simulator's own Swerling
+    factors) within 4 standard errors, at three deflections."""
+    import jax
+
+    from rotsim.signal import swerling_factors
+
+    n = 200_000
+    x = np.asarray(swerling_factors(jax.random.key(7), np.full(n, swerling)), dtype=np.float64)
+    noise = np.random.default_rng(8).standard_normal(n)
+    d = np.array([3.0, 6.0, 15.0])
+    got = crb.detection_probability(d, z=5.0, swerling=swerling)
+    for di, p in zip(d, got, strict=True):
+        mc = float(np.mean(di * x + noise >= 5.0))
+        assert abs(p - mc) < 4.0 * np.sqrt(p * (1 - p) / n) + 1e-4, (swerling, di, p, mc)
+    if swerling == 1:  # noise-free limit: exp(-z / d)
+        assert crb.detection_probability(200.0, z=5.0, swerling=1) == pytest.approx(
+            np.exp(-5.0 / 200.0), abs=1e-3
+        )
+
+
+def test_detection_bad_input_is_named():
+    with pytest.raises(ValueError, match="swerling is 2"):
+        crb.detection_probability(5.0, swerling=2)
+    with pytest.raises(ValueError, match=r"d holds \[-1.\]"):
+        crb.detection_probability([-1.0, 2.0])
+    with pytest.raises(ValueError, match="rx is 0"):
+        crb.deflection(Radar(config=CFG), [], rx=0)

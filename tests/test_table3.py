@@ -19,6 +19,8 @@ COLUMNS = [
     "est_range_m",
     "est_angle_deg",
     "matched",
+    "deflection",
+    "p_detect",
 ]
 
 
@@ -29,7 +31,7 @@ def test_text_car_variant_adds_the_car_to_case_a_only():
     assert len(case_scene("b", text_car=True).targets) == 6
 
 
-@pytest.mark.parametrize("method", ["morph", "cfar"])
+@pytest.mark.parametrize("method", ["morph", "cfar", "matched"])
 def test_two_cases_end_to_end(tmp_path, method):
     summary = run(
         tmp_path, method=method, source="map", cases=["e", "aa"], frames=200, progress=False
@@ -56,6 +58,12 @@ def test_two_cases_end_to_end(tmp_path, method):
         assert (tmp_path / name).is_file(), name
     assert summary["targets"] == 8
     assert summary["matched"] + int((~df["matched"]).sum()) == 8
+    # the detection bound: nearer persons stand higher; the summary sums the probabilities
+    assert e.loc["Human-1", "deflection"] > e.loc["Human-5", "deflection"] > 0  # 7 m, 19 m
+    assert df["p_detect"].between(0.0, 1.0).all()
+    bound = summary["detectable"]
+    assert bound["expected"] == pytest.approx(df["p_detect"].sum(), abs=0.01)
+    assert bound["mean_above"] == int((df["deflection"] >= 5.0).sum()) and bound["of"] == 8
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):

@@ -180,6 +180,13 @@ def matched_statistic(
     >>> round(float(peak["range_m"][0])), round(float(peak["angle_deg"][0]) / 5) * 5
     (12, 45)
     """
+    return _statistic(ds, background, radar, offsets)[0]
+
+
+def _statistic(
+    ds: xr.Dataset, background: xr.Dataset | None, radar: Radar | None, offsets: int
+) -> tuple[xr.Dataset, np.ndarray]:
+    """:func:`matched_statistic` and its templates."""
     check_map(ds, "ds")
     mode = str(ds.attrs.get("mode"))
     if mode not in expected.maps.MODES:
@@ -222,7 +229,7 @@ def matched_statistic(
         coords=coords,
     )
     out.attrs.update(z_scale=scale.tolist(), template_shape=list(h.shape), mode=mode)
-    return out
+    return out, h
 
 
 def _autocorrelation(h: np.ndarray) -> np.ndarray:
@@ -282,12 +289,9 @@ def detect_matched(
             or value < 0
         ):
             raise ValueError(f"{name} is {value!r}, expected a non-negative number or None")
-    stat = matched_statistic(ds, background=background, radar=radar, offsets=offsets)
+    stat, h = _statistic(ds, background, radar, offsets)
     zmap = np.nan_to_num(stat["z"].values, nan=-np.inf)
-    radar = map_radar(ds, radar)
-    mode = str(ds.attrs["mode"])
-    window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
-    rho = _autocorrelation(template(radar, mode, window, offsets=1)[0])
+    rho = _autocorrelation(h[0])  # the on-bin template
     ca, cb = rho.shape[0] // 2, rho.shape[1] // 2
     label_r, label_a = ds["range_m"].values, ds["angle_deg"].values
     da = float(np.median(np.abs(np.diff(label_a)))) if label_a.size > 1 else 1.0

@@ -69,14 +69,16 @@ Every solve is boxed: its range within its window's bins, its angle within its w
 widened by a quarter of its span (and within the sweep widened by one beamwidth, the
 posterior's prior), its RCS under 80 dBsm. Levenberg-Marquardt has no bounds, so the box is
 a wall in the residuals (100 per bin, degree or dB beyond it, nothing inside, so it changes
-neither an inside optimum nor its covariance). Without it a start could walk out of the map
+no inside optimum; the covariance leaves it out). Without it a start could walk out of the map
 and grow without limit: a target beyond the last bin or far outside the sweep, seen through
 the window's range side lobes or the beam's Gaussian tail, is a smooth ramp that soaks up a
 misfit, and its side lobes then drown every other target (Table 2's car at 21 m was lost so).
 
 A fit is reported as poor (``fit_ok`` False in the table) when its result code is not
-``successful``, its window's chi-square per degree of freedom exceeds ``max_chi2_dof``, or the
-target left its window; the numbers are still returned, never silently replaced.
+``successful``, its window's chi-square per degree of freedom exceeds ``max_chi2_dof``, or its
+solve ended on the box's wall (``bounded``: the misfit pulled it further out, so the number is
+a bound, not an estimate, and its covariance, made of the data's residuals without the wall,
+says how little the map pins it); the numbers are still returned, never silently replaced.
 """
 
 from __future__ import annotations
@@ -130,6 +132,7 @@ FIT_COLUMNS = [
     "result",
     "result_name",
     "steps",
+    "bounded",
     "fit_ok",
 ]
 # what the fit and the posterior add to a detection table: SDs and 90% intervals
@@ -362,26 +365,37 @@ class _Problem(eqx.Module):
         return m.mean + self.background_offset[frames[:, None], bins[None, :]], m.variance / self.rx
 
     def residuals(self, free, args):
-        """Weighted residuals of target ``t``'s window with only its parameters free."""
+        """Weighted residuals of target ``t``'s window with only its parameters free, and the
+        wall's three beyond its box (:meth:`beyond`)."""
+        _, _, frames, bins, _, _, _ = args
+        wall = WALL * self.beyond(free, frames, bins)
+        return jnp.concatenate([self.data_residuals(free, args), wall])
+
+    def data_residuals(self, free, args):
+        """The window's weighted residuals alone: what the covariance is made of (the wall
+        is a bound, not a measurement)."""
         theta, t, frames, bins, nb, data, weight = args
         th = theta.at[t, :3].set(free[:3])
         mean, _ = self.window_model(th, free[3], frames, bins, nb)
+        return ((data - mean) * weight).ravel()
+
+    def beyond(self, free, frames, bins):
+        """How far ``free`` lies outside its window's box: range bins, degrees, dB (0 inside)."""
         (r_lo, r_hi), (a_lo, a_hi) = self.window_box(frames, bins)
         dr = cfgmod.range_bin(self.radar.config)
         rng, angle, rcs = free[0], free[1], free[2]
-        beyond = jnp.stack(
+        return jnp.stack(
             [
                 (jnp.maximum(rng - r_hi, 0.0) + jnp.maximum(r_lo - rng, 0.0)) / dr,
                 jnp.maximum(angle - a_hi, 0.0) + jnp.maximum(a_lo - angle, 0.0),
                 jnp.maximum(rcs - RCS_BOX_DB[1], 0.0),
             ]
         )
-        return jnp.concatenate([((data - mean) * weight).ravel(), WALL * beyond])
 
     def window_box(self, frames, bins):
         """Where a solve in this window may go: the window's range bins, and its angles
-        widened by a quarter of its span on each side (what fit_ok calls inside), within
-        angle_box()."""
+        widened by a quarter of its span on each side, within angle_box() (a solve that
+        ends on its edge is ``bounded``)."""
         cfg = self.radar.config
         _, fft_bins = expected.map_bins(cfg, self.mode, bins)
         dr = cfgmod.range_bin(cfg)
@@ -475,6 +489,11 @@ def _chi2_without(problem, theta, log_floor, win_f, win_b, win_n, data, weight):
 
 
 @eqx.filter_jit
+def _beyond(problem, value, win_f, win_b):
+    return jax.vmap(problem.beyond)(value, win_f, win_b)
+
+
+@eqx.filter_jit
 def _all_weights(problem, theta, log_floor, win_f, win_b, win_n, mismatch):
     mismatch = jnp.broadcast_to(mismatch, (theta.shape[0],))
     return jax.vmap(
@@ -497,12 +516,13 @@ def _raw_moments(problem, theta, log_floor, win_f, win_b, win_n, data):
 @eqx.filter_jit
 def _local_bread_meat(problem, theta, log_floor, value, win_f, win_b, win_n, data, weight):
     """Per target, of its four parameters in its window: the Gauss-Newton ``J^T J`` and the
-    sandwich's meat ``J^T diag(r^2) J`` (J and r weighted)."""
+    sandwich's meat ``J^T diag(r^2) J`` (J and r weighted), of the data's residuals only:
+    with the wall's rows a solve that ended on it had an angle SD of 0.001 deg."""
 
     def one(t):
         args = (theta, t, win_f[t], win_b[t], win_n[t], data[t], weight[t])
-        jac = jax.jacfwd(problem.residuals)(value[t], args)
-        r = problem.residuals(value[t], args)
+        jac = jax.jacfwd(problem.data_residuals)(value[t], args)
+        r = problem.data_residuals(value[t], args)
         return jac.T @ jac, (jac * (r * r)[:, None]).T @ jac
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
@@ -598,7 +618,8 @@ class FitSolution:
     target's final solve; ``mismatch_var`` each window's model-mismatch variance;
     ``corr_area`` each window's residual correlation area in pixels and ``misfit_scale`` how
     much wider the sandwich covariance is than the model's in range and angle
-    (:func:`misfit_scale`); ``covariance`` is the sandwich times the area.
+    (:func:`misfit_scale`); ``covariance`` is the sandwich times the area; ``bounded``
+    whether a target's solve ended on its box's wall (then ``fit_ok`` is False).
     """
 
     range_m: np.ndarray
@@ -620,6 +641,7 @@ class FitSolution:
     window_name: str = "hann"
     background: Background | None = field(default=None, repr=False)
     misfit_scale: np.ndarray | None = None
+    bounded: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -649,6 +671,7 @@ class FitSolution:
                 "result": self.result,
                 "result_name": self.result_name,
                 "steps": self.steps,
+                "bounded": (np.zeros(self.count, bool) if self.bounded is None else self.bounded),
                 "fit_ok": self.fit_ok,
             },
             columns=FIT_COLUMNS,
@@ -785,6 +808,7 @@ def fit_map(
         chi2_dof_total=float("nan"),
         mismatch_var=np.zeros(0),
         fit_ok=np.zeros(0, dtype=bool),
+        bounded=np.zeros(0, dtype=bool),
         mode=mode,
     )
     if det.shape[0] == 0:
@@ -991,16 +1015,11 @@ def fit_map(
     dof_t = np.maximum(live.sum(axis=1) - PARAMS, 1)
     chi2_dof = with_t / dof_t
     chi2_total = float(with_t[real].sum() / max(int(dof_t[real].sum()), 1))
-    b_fit = np.interp(value[:, 0], phys_r, np.arange(phys_r.size))
-    f_fit = np.interp(value[:, 1], phys_a, np.arange(phys_a.size))
-    inside = (
-        (b_fit >= win.bins[:, 0])
-        & (b_fit <= win.bins[:, -1])
-        & (f_fit >= win.frames[:, 0] - 0.5 * hf)
-        & (f_fit <= win.frames[:, -1] + 0.5 * hf)
-    )
+    # a solve that ended on its box's wall wanted to go further: bounded, not an optimum (the
+    # wall balances the misfit's pull a few thousandths of a unit beyond the box)
+    bounded = np.asarray(_beyond(problem, jnp.asarray(value), win_f, win_b)).max(axis=1) > 0.0
     finite_cov = np.all(np.isfinite(cov), axis=(1, 2))
-    ok = (result[:m] == 0) & (chi2_dof[:m] <= max_chi2_dof) & inside[:m] & finite_cov
+    ok = (result[:m] == 0) & (chi2_dof[:m] <= max_chi2_dof) & ~bounded[:m] & finite_cov
     return FitSolution(
         range_m=value[:m, 0],
         angle_deg=value[:m, 1],
@@ -1014,6 +1033,7 @@ def fit_map(
         chi2_dof_total=chi2_total,
         mismatch_var=np.asarray(mismatch)[:m],
         fit_ok=ok,
+        bounded=bounded[:m],
         corr_area=area,
         misfit_scale=scale,
         windows=Windows(win.frames[:m], win.bins[:m], win.data[:m]),

@@ -62,7 +62,7 @@ def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
     got = np.stack([sol.range_m, sol.angle_deg, sol.rcs_dbsm], 1)[order]
     sd = np.sqrt(np.diagonal(sol.covariance, axis1=1, axis2=2))[order, :3]
     assert np.all(np.asarray(sol.result) == 0), sol.result_name
-    assert sol.fit_ok.all()
+    assert sol.fit_ok.all() and not sol.bounded.any()
     np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.05)
     # the angle's SD is 0.25-0.7 deg at these SNRs: the covariance describes the errors, every
     # parameter within 4 sigma (no false minimum a bin or a beam away)
@@ -280,6 +280,31 @@ def test_a_solve_meets_a_wall_outside_its_window_and_box():
     np.testing.assert_allclose(wall([r_hi + 2 * dr, pa[60], 0.0, 0.0]), [200.0, 0, 0], atol=0.05)
     np.testing.assert_allclose(wall([pr[34], a_lo - 1.5, 0.0, 0.0]), [0, 150.0, 0], atol=0.05)
     np.testing.assert_allclose(wall([pr[34], pa[60], 83.0, 0.0]), [0, 0, 300.0], atol=0.05)
+
+
+def test_a_solve_that_ends_on_its_wall_is_bounded_not_ok_and_keeps_an_honest_sd():
+    """A target at 40 deg started at 20 deg with 6-deg windows: its box ends near 29 deg (and
+    the final solve's, re-windowed there, near 38 deg), the misfit pulls the solve against the
+    wall. It is reported as bounded and not ok, and
+    its angle SD is the map's own (a beam's skirt pins the angle loosely, 0.1 deg or more),
+    not the wall's stiffness (which gave 0.001 deg when the covariance held the wall's rows)."""
+    radar = Radar(config=CFG)
+    targets = expected.MapTargets(range_m=9.1, angle_deg=40.0, rcs_dbsm=0.0)
+    ds = expected.sample_map(radar, targets, jax.random.key(5))
+    start = to_labels(ds, np.array([[9.1, 20.0]]))
+    sol = fit.fit_map(
+        ds, pd.DataFrame(start, columns=["range_m", "angle_deg"]), radar=radar, window_deg=6.0
+    )
+    assert sol.count == 1
+    pa = expected.physical_axes(CFG, "reference")[1]
+    assert sol.windows is not None
+    first, last = pa[sol.windows.frames[0, 0]], pa[sol.windows.frames[0, -1]]
+    assert last < 40.0 - 1.0
+    assert float(sol.angle_deg[0]) == pytest.approx(last + 0.25 * (last - first), abs=0.05)
+    assert sol.bounded[0] and not sol.fit_ok[0]
+    table = sol.to_frame()
+    assert bool(table["bounded"].iloc[0]) and not bool(table["fit_ok"].iloc[0])
+    assert float(table["angle_sd"].iloc[0]) > 0.1
 
 
 def test_a_weak_target_is_kept_with_a_background():

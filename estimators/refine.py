@@ -12,6 +12,8 @@ noise's interval convolved with the azimuth and range glint of such a body at th
 (:mod:`rotsim.glint`; in azimuth with the beam's bound on large shifts), whose scales are
 ``angle_glint_deg`` and ``range_glint_m`` (0 without a prior). A posterior's 90% interval
 is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about its middle.
+``bounded`` marks a fit whose solve ended on its box's wall (:func:`estimators.fit.fit_map`):
+a bound, not an estimate, and ``fit_ok`` is False.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ REFINED_COLUMNS = [
     "chi2_dof",
     "result",
     "result_name",
+    "bounded",
     "fit_ok",
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
@@ -89,6 +92,7 @@ def detect_refined(
             "chi2_dof": table["chi2_dof"],
             "result": table["result"],
             "result_name": table["result_name"],
+            "bounded": table["bounded"],
             "fit_ok": table["fit_ok"],
         },
         columns=REFINED_COLUMNS,

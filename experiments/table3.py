@@ -81,7 +81,13 @@ ESTIMATE_TAG = (
 )
 BACKGROUND_TAG = 0xB6  # the empty-site sweep's noise key: fold_in(case key, tag)
 # what fit and posterior add to targets.csv: SDs and 90% intervals, and the fit's verdict
-UNCERTAINTY_COLUMNS = (*INTERVAL_COLUMNS, "angle_glint_deg", "range_glint_m", "fit_ok")
+UNCERTAINTY_COLUMNS = (
+    *INTERVAL_COLUMNS,
+    "angle_glint_deg",
+    "range_glint_m",
+    "bounded",
+    "fit_ok",
+)
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
 
@@ -373,6 +379,9 @@ def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> d
     cover = interval_coverage(df)
     if cover is not None:
         summary["interval_coverage_90"] = cover
+    flags = fit_flags(df)
+    if flags is not None:
+        summary["fit_flags"] = flags
     write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     figures(out, df)
     print(report(summary, t3))
@@ -417,6 +426,20 @@ def interval_coverage(df: pd.DataFrame) -> dict | None:
     return out
 
 
+def fit_flags(df: pd.DataFrame) -> dict | None:
+    """Of the matched targets, how many fits are reported poor (``fit_ok`` False) and how many
+    of those ended on their box's wall (``bounded``); ``None`` for methods without them."""
+    if "fit_ok" not in df or "bounded" not in df:
+        return None
+    m = df[np.asarray(df["matched"], dtype=bool)]
+    ok = np.asarray(m["fit_ok"], dtype=bool)
+    return {
+        "matched": len(m),
+        "not_ok": int(np.sum(~ok)),
+        "bounded": int(np.sum(np.asarray(m["bounded"], dtype=bool))),
+    }
+
+
 def report(summary: dict, t3: pd.DataFrame) -> str:
     lines = [
         f"Table 3, {summary['method']} on {summary['source']}s, seed {summary['seed']}"
@@ -459,6 +482,12 @@ def report(summary: dict, t3: pd.DataFrame) -> str:
                 for k in ("range", "angle")
             )
             + " (goal 80-97%)"
+        )
+    flags = summary.get("fit_flags")
+    if flags is not None:
+        lines.append(
+            f"fits reported poor (fit_ok False): {flags['not_ok']} of {flags['matched']} "
+            f"matched, {flags['bounded']} of them on their box's wall (bounded)"
         )
     return "\n".join(lines)
 

@@ -84,7 +84,16 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     out = tmp_path / "det.csv"
     assert main(["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--out", str(out)]) == 0
     det = pd.read_csv(out)
-    for col in ("range_m", "angle_deg", "range_sd", "angle_sd", "range_lo", "angle_hi", "fit_ok"):
+    for col in (
+        "range_m",
+        "angle_deg",
+        "range_sd",
+        "angle_sd",
+        "range_lo",
+        "angle_hi",
+        "bounded",
+        "fit_ok",
+    ):
         assert col in det.columns, col
     assert (tmp_path / "det.png").is_file()
     # starting from the detectors alone, every target is found where it is

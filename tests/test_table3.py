@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from experiments.table3 import case_scene, run
+from experiments.table3 import PAPER_ANGLE_BINS, STAT_COLUMNS, case_scene, fit_flags, run
 from rotsim.cli import main
 from rotsim.glint import Spread
 
@@ -64,6 +64,41 @@ def test_two_cases_end_to_end(tmp_path, method):
     bound = summary["detectable"]
     assert bound["expected"] == pytest.approx(df["p_detect"].sum(), abs=0.01)
     assert bound["mean_above"] == int((df["deflection"] >= 5.0).sum()) and bound["of"] == 8
+
+
+def test_fit_flags_count_the_matched_poor_and_bounded_fits():
+    df = pd.DataFrame(
+        {
+            "matched": [True, True, True, False],
+            "fit_ok": [True, False, False, None],
+            "bounded": [False, True, False, None],
+        }
+    )
+    assert fit_flags(df) == {"matched": 3, "not_ok": 2, "bounded": 1}
+    assert fit_flags(df.drop(columns=["bounded"])) is None
+    line = report_line(fit_flags(df))
+    assert "2 of 3 matched, 1 of them on their box's wall" in line
+
+
+def report_line(flags) -> str:
+    from experiments.table3 import report
+
+    summary = {
+        "method": "fit",
+        "source": "map",
+        "seed": 0,
+        "text_car": False,
+        "targets": 4,
+        "matched": 3,
+        "detection_rate": 0.75,
+        "false_alarms": 0,
+        "false_alarms_per_case": 0.0,
+        "gospa_total": 0.0,
+        "angle_error_bins": {"all": dict.fromkeys(PAPER_ANGLE_BINS, 0)},
+        "fit_flags": flags,
+    }
+    t3 = pd.DataFrame(0.0, index=["Range", "Angle"], columns=STAT_COLUMNS)
+    return report(summary, t3).splitlines()[-1]
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):

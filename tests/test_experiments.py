@@ -79,3 +79,27 @@ def test_glint_names_a_bad_body_arm_or_seed_count(tmp_path):
     assert [speckle for _, speckle in v.values()] == [True, True, False, True]
     # the default arm is RadarConfig's, a float32 leaf
     assert [arm for arm, _ in v.values()] == pytest.approx([0.05, 0.0, 0.05, 0.1])
+
+
+def test_leakage_phase_names_too_few_seeds(tmp_path):
+    from experiments.leakage_phase import run as leakage_run
+
+    with pytest.raises(ValueError, match="seeds is 2"):
+        leakage_run(2, [90.0], 9.0, -8.0, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow  # eight IF sweeps of the paper's configuration: about 2 minutes on 2 cores
+def test_an_echo_beats_with_the_leakage_side_lobe_near_the_beam_peak(tmp_path):
+    """Within 10 deg of the beam's peak each sweep's residual against the expected map follows
+    the cosine of the target's drawn phase (the coherent cross term with the leakage's range
+    side lobe); 20-30 deg off, where the arm's path winds the phase, it averages out."""
+    from experiments.leakage_phase import run as leakage_run
+
+    table = leakage_run(8, [90.0], 9.0, -8.0, tmp_path)
+    near = table[table["offset_lo_deg"] == 0.0].iloc[0]
+    far = table[table["offset_lo_deg"] == 20.0].iloc[0]
+    assert near["r2"] > 0.8 and near["amplitude_sd"] > 0.25
+    assert far["amplitude_sd"] < 0.5 * near["amplitude_sd"]
+    assert 0.1 < near["side_lobe_ratio"] < 0.25
+    assert (tmp_path / "summary.csv").is_file()

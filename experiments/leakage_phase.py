@@ -40,13 +40,14 @@ BANDS = ((0.0, 10.0), (10.0, 20.0), (20.0, 30.0))  # |offset from the target| (d
 SEED_BASE = 100  # the sweeps' keys: key(SEED_BASE + seed)
 
 
-def side_lobe_ratio(radar: signal.Radar, targets: expected.MapTargets) -> float:
-    """Amplitude of the leakage tone's side lobe over the echo's peak, at the echo's bin."""
+def echo_bin(radar: signal.Radar, targets: expected.MapTargets) -> tuple[int, float]:
+    """The map bin of the echo's peak (from its own power: the leakage's side lobes can be
+    brighter than a weak echo) and the leakage's side lobe amplitude there over the echo's."""
     power = np.asarray(expected.signal_power(radar, targets, mode="reference", leakage=False))
     leak = np.asarray(expected.leakage_power(radar, "rect"))
     _, fft_bins = expected.map_bins(radar.config, "reference", None)
     b = int(np.argmax(power.max(axis=0)))
-    return float(np.sqrt(leak[int(np.asarray(fft_bins)[b])] / power.max()))
+    return b, float(np.sqrt(leak[int(np.asarray(fft_bins)[b])] / power.max()))
 
 
 def run(seeds: int, angles: list[float], range_m: float, rcs_dbsm: float, out: Path):
@@ -63,7 +64,7 @@ def run(seeds: int, angles: list[float], range_m: float, rcs_dbsm: float, out: P
         model = expected.expected_map(radar, targets, mode="reference")
         mean = np.asarray(model.mean)
         sd = np.sqrt(np.asarray(model.variance) / radar.config.rx)
-        peak = int(np.argmax(mean.max(axis=0)))
+        peak, ratio = echo_bin(radar, targets)
         bins = slice(peak - 1, peak + 3)
         phases, resid = [], []
         for seed in range(seeds):
@@ -90,7 +91,7 @@ def run(seeds: int, angles: list[float], range_m: float, rcs_dbsm: float, out: P
                     "amplitude_sd": float(np.hypot(coef[0], coef[1])),
                     "mean_sd": float(coef[2]),
                     "r2": 1.0 - float(np.sum((r - fitted) ** 2)) / total if total > 0 else np.nan,
-                    "side_lobe_ratio": side_lobe_ratio(radar, targets),
+                    "side_lobe_ratio": ratio,
                 }
             )
     table = pd.DataFrame(rows)

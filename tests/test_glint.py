@@ -201,6 +201,7 @@ def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
             "chi2_dof": [1.0, 1.0, np.nan],
             "result": [0, 0, 1],
             "result_name": ["successful"] * 2 + ["max_steps_reached"],
+            "bounded": [False, False, False],
             "fit_ok": [True, True, False],
         }
     )

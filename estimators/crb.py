@@ -170,9 +170,7 @@ def deflection(
         )
         for t in targets
     ]
-    win = window_name if mode == "calibrated" else "rect"
-    _, fft_bins = expected.map_bins(radar.config, mode, None)
-    leak = np.asarray(expected.leakage_power(radar, win)[fft_bins], dtype=np.float64)[None, :]
+    leak = np.asarray(expected.map_leakage_power(radar, mode, window_name), np.float64)[None, :]
     total = leak + sum(powers)
 
     def moments(signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -272,8 +272,7 @@ def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = 
     window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
     values, n_rx = map_data(empty)
     total = expected.power_from_map(radar, jnp.asarray(values), mode=mode, window_name=window)
-    _, fft_bins = expected.map_bins(radar.config, mode, None)
-    leak = expected.leakage_power(radar, window if mode == "calibrated" else "rect")[fft_bins]
+    leak = expected.map_leakage_power(radar, mode, window)
     var = expected.map_from_power(radar, total, mode=mode, window_name=window).variance / n_rx
     # zeroed bins (value 0) invert to no power, so they clip to zero with the rest
     power = np.maximum(np.asarray(total - leak[None, :]), 0.0)

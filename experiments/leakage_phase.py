@@ -44,10 +44,9 @@ def echo_bin(radar: signal.Radar, targets: expected.MapTargets) -> tuple[int, fl
     """The map bin of the echo's peak (from its own power: the leakage's side lobes can be
     brighter than a weak echo) and the leakage's side lobe amplitude there over the echo's."""
     power = np.asarray(expected.signal_power(radar, targets, mode="reference", leakage=False))
-    leak = np.asarray(expected.leakage_power(radar, "rect"))
-    _, fft_bins = expected.map_bins(radar.config, "reference", None)
+    leak = np.asarray(expected.map_leakage_power(radar, "reference"))
     b = int(np.argmax(power.max(axis=0)))
-    return b, float(np.sqrt(leak[int(np.asarray(fft_bins)[b])] / power.max()))
+    return b, float(np.sqrt(leak[b] / power.max()))
 
 
 def run(seeds: int, angles: list[float], range_m: float, rcs_dbsm: float, out: Path):

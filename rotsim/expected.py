@@ -330,6 +330,16 @@ def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
     return tone_power(cfg, amp[None, None], tau[None, None], window_name)[0]
 
 
+def map_leakage_power(
+    radar: Radar, mode: str = "reference", window_name: str = "hann", bins: Array | None = None
+) -> Float[Array, " bins"]:
+    """:func:`leakage_power` on the map's bins of ``mode`` (its FFT bins, with the window
+    ``calibrated`` applies; the other modes take the FFT without one)."""
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = map_bins(radar.config, mode, bins)
+    return leakage_power(radar, win)[fft_bins]
+
+
 def leakage_peak(radar: Radar) -> Array:
     """Largest |FFT| of the leakage tone over the bins: the authors' per-chirp maximum."""
     return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))

@@ -65,6 +65,17 @@ took 153 s per Table 2 case (21 targets, a 52,000 x 84 Jacobian per step) on 2 c
 a few seconds for the vmapped blocks. Where windows overlap strongly the blocks' covariances
 leave out the targets' cross-correlation.
 
+Without a window (reference and magnitude maps) the leakage tone's range side lobe at a faint
+target's bins is a tenth or more of its echo, and the IF adds the two coherently: over the
+beam's peak, where the arm's path barely turns the echo's phase, their cross term is a bump or a
+dip whose sign the sweep's drawn phase sets. Added in power, the model had fitted IF-simulated
+0-deg targets 2-4 deg off (``experiments.leakage_phase``). With ``leakage="coherent"`` each
+window's model holds its target's cross term (:func:`rotsim.expected.leakage_cross`) at the
+phase that fits best, profiled rather than freed (:meth:`_Problem.coherent_mean`), so the
+parameters stay four and the posterior samples the same profiled likelihood. The neighbours in
+a window keep the power sum, and so do maps of the map-domain simulator, which adds the leakage
+in power (:func:`leakage_coherent`).
+
 Every solve is boxed: its range within its window's bins, its angle within its window
 widened by a quarter of its span (and within the sweep widened by one beamwidth, the
 posterior's prior), its RCS under 80 dBsm. Levenberg-Marquardt has no bounds, so the box is
@@ -139,6 +150,7 @@ FIT_COLUMNS = [
 INTERVAL_COLUMNS = ["range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi"]
 DEAD_RCS_DB = -200.0  # padding targets: no power to speak of
 PARAMS = 4  # range, angle, rcs, log floor
+LEAKAGE = ("power", "coherent")  # how an echo and the leakage's side lobe add (fit_map)
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
 NEIGHBOURS = 8  # targets summed in each window's model: its own and the 7 nearest
 RCS_BOX_DB = (-80.0, 80.0)  # the RCS a fit may reach, and the posterior's prior
@@ -326,6 +338,9 @@ class _Problem(eqx.Module):
     # (the map's edge) and 80 dBsm, and their range side lobes drowned the other targets
     angle_lo: float = eqx.field(static=True)
     angle_hi: float = eqx.field(static=True)
+    # each target's echo and the leakage's side lobe added coherently, the phase profiled
+    # (coherent_mean): maps without a window from the IF or a radar (leakage_coherent)
+    coherent: bool = eqx.field(static=True, default=False)
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
@@ -363,6 +378,39 @@ class _Problem(eqx.Module):
         )
         return m.mean + self.background_offset[frames[:, None], bins[None, :]], m.variance / self.rx
 
+    def coherent_mean(self, power, row, log_floor, frames, bins, data, weight):
+        """The window's model mean from its signal ``power``, with the cross term of target
+        ``row`` (range, angle, RCS) and the leakage's side lobe at the phase that fits
+        ``data`` best (:func:`rotsim.expected.leakage_cross`; without ``coherent`` the power
+        sum alone).
+
+        The phase is the sweep's draw, so it is profiled, not a parameter: the term is
+        ``u . (X, Y)`` with ``u = (cos psi, sin psi)``. With the mean linear in ``u`` the
+        misfit is ``const - 2 h.u + u.G.u``, minimised along the circle
+        (:func:`_profile_phase`); its gradient is the implicit one, so LM and the covariance
+        see the profiled misfit (variable projection). The amplitude is the model's, not
+        free: a free one (``|u| <= 1``) soaks up other misfits."""
+
+        def mean_of(p):
+            return self.from_power(p, log_floor, frames, bins)[0]
+
+        if not self.coherent:
+            return mean_of(power)
+        mean0, slope = jax.jvp(mean_of, (power,), (jnp.ones_like(power),))  # pixelwise
+        xy = expected.leakage_cross(
+            self.radar,
+            _targets(row[None]),
+            mode=self.mode,
+            window_name=self.window_name,
+            frames=frames,
+            bins=bins,
+        )[:, 0]
+        a = ((slope * weight)[None] * xy).reshape(2, -1)
+        r = ((data - mean0) * weight).ravel()
+        g, h = a @ a.T, a @ r
+        u = _profile_phase(g, h)
+        return mean_of(jnp.maximum(power + u[0] * xy[0] + u[1] * xy[1], 0.0))
+
     def residuals(self, free, args):
         """Weighted residuals of target ``t``'s window with only its parameters free, and the
         wall's three beyond its box (:meth:`beyond`)."""
@@ -375,8 +423,14 @@ class _Problem(eqx.Module):
         is a bound, not a measurement)."""
         theta, t, frames, bins, nb, data, weight = args
         th = theta.at[t, :3].set(free[:3])
-        mean, _ = self.window_model(th, free[3], frames, bins, nb)
+        mean = self.fitted_mean(th, t, free[3], frames, bins, nb, data, weight)
         return ((data - mean) * weight).ravel()
+
+    def fitted_mean(self, theta, t, log_floor, frames, bins, nb, data, weight):
+        """The mean of target ``t``'s window (its neighbours ``nb``) fitted to ``data``: the
+        targets' power with t's leakage cross term at its profiled phase."""
+        power = self.window_power(theta[nb], frames, bins)
+        return self.coherent_mean(power, theta[t], log_floor, frames, bins, data, weight)
 
     def beyond(self, free, frames, bins):
         """How far ``free`` lies outside its window's box: range bins, degrees, dB (0 inside)."""
@@ -412,6 +466,44 @@ class _Problem(eqx.Module):
         return jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0) + mismatch), 0.0)
 
 
+def _profile_phase(g: jax.Array, h: jax.Array, steps: int = 6) -> jax.Array:
+    """The ``u = (cos psi, sin psi)`` minimising ``-2 h.u + u.G.u`` (G 2x2): Newton's method
+    on the circle from ``psi = atan2(h)`` (the minimum when G is isotropic), each step at most
+    0.5 rad. The iterates carry no gradient and one last step does: at a minimum its gradient
+    is the implicit function's."""
+    g0, h0 = jax.lax.stop_gradient(g), jax.lax.stop_gradient(h)
+    # a safeguard's size, without gradient (sqrt's is infinite at no signal)
+    scale = jnp.abs(g0[0, 0]) + jnp.abs(g0[1, 1]) + jnp.sqrt(h0[0] ** 2 + h0[1] ** 2) + 1e-30
+
+    def step(psi, g, h):
+        c, s = jnp.cos(psi), jnp.sin(psi)
+        c2, s2 = jnp.cos(2.0 * psi), jnp.sin(2.0 * psi)
+        d = g[1, 1] - g[0, 0]
+        q1 = 2.0 * (s * h[0] - c * h[1]) + d * s2 + 2.0 * g[0, 1] * c2
+        q2 = 2.0 * (c * h[0] + s * h[1]) + 2.0 * d * c2 - 4.0 * g[0, 1] * s2
+        # a curvature under 5% of the scale (a maximum, an inflexion) takes a gradient step
+        return psi - jnp.clip(q1 / jnp.maximum(q2, 0.05 * scale), -0.5, 0.5)
+
+    psi = jnp.arctan2(h0[1], h0[0])
+    psi = jax.lax.fori_loop(0, steps, lambda _, p: step(p, g0, h0), psi)
+    psi = step(psi, g, h)
+    return jnp.stack([jnp.cos(psi), jnp.sin(psi)])
+
+
+def leakage_coherent(ds: xr.Dataset) -> bool:
+    """Whether the map's echoes beat with the leakage's side lobe: maps without a window
+    (reference, magnitude) from the IF simulator or a real radar. The map-domain simulator
+    (:mod:`rotsim.mapsim`, config ``simulator`` ``map-domain``) adds the two in power, and
+    the Hann window of ``calibrated`` puts the side lobe 113 dB down."""
+    if str(ds.attrs.get("mode")) == "calibrated":
+        return False
+    try:
+        simulator = json.loads(ds.attrs["config"]).get("simulator")
+    except (KeyError, TypeError, json.JSONDecodeError):
+        simulator = None
+    return simulator != "map-domain"
+
+
 def beamwidth_deg(radar: Radar) -> float:
     """The beam's azimuth HPBW (45 deg for a beam that does not say)."""
     hpbw = getattr(radar.beam, "hpbw_az_deg", None)
@@ -427,11 +519,18 @@ def angle_box(radar: Radar) -> tuple[float, float]:
 
 
 def make_problem(
-    radar, mode, window_name, rx, background: Background | None, shape: tuple[int, int]
+    radar,
+    mode,
+    window_name,
+    rx,
+    background: Background | None,
+    shape: tuple[int, int],
+    coherent: bool = False,
 ) -> _Problem:
     """The misfit's fixed pieces for a map of ``shape`` (angle, range), with the static
     ``background`` when there is one; without, a background of zeros: one pytree structure,
-    so a fit with and one without a background share their compiled solvers."""
+    so a fit with and one without a background share their compiled solvers. ``coherent``:
+    the map's echoes beat with the leakage's side lobe (:func:`leakage_coherent`)."""
     if background is None:
         zeros = np.zeros(shape, np.float32)
         background = Background(zeros, zeros, zeros)
@@ -446,6 +545,7 @@ def make_problem(
         background=jnp.asarray(background.power, jnp.float32),
         background_var=jnp.asarray(background.variance, jnp.float32),
         background_offset=jnp.asarray(background.offset, jnp.float32),
+        coherent=coherent,
     )
 
 
@@ -477,9 +577,9 @@ def _chi2_without(problem, theta, log_floor, win_f, win_b, win_n, data, weight):
     """Each window's chi-square with its target, and with its target removed."""
 
     def one(t):
-        mean, _ = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
-        gone = theta.at[t, 2].set(DEAD_RCS_DB)
-        mean0, _ = problem.window_model(gone, log_floor[t], win_f[t], win_b[t], win_n[t])
+        w = (log_floor[t], win_f[t], win_b[t], win_n[t], data[t], weight[t])
+        mean = problem.fitted_mean(theta, t, *w)
+        mean0 = problem.fitted_mean(theta.at[t, 2].set(DEAD_RCS_DB), t, *w)
         with_t = jnp.sum(((data[t] - mean) * weight[t]) ** 2)
         without = jnp.sum(((data[t] - mean0) * weight[t]) ** 2)
         return with_t, without
@@ -505,8 +605,11 @@ def _raw_moments(problem, theta, log_floor, win_f, win_b, win_n, data):
     """Per window: sum of (data - mean)^2 - var over live pixels, and their count."""
 
     def one(t):
-        mean, var = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
+        _, var = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
         live = var > 0
+        weight = jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0)), 0.0)
+        w = (log_floor[t], win_f[t], win_b[t], win_n[t], data[t], weight)
+        mean = problem.fitted_mean(theta, t, *w)
         return jnp.sum(jnp.where(live, (data[t] - mean) ** 2 - var, 0.0)), jnp.sum(live)
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
@@ -554,8 +657,8 @@ def _residual_maps(problem, theta, log_floor, win_f, win_b, win_n, data, weight)
     """Each window's weighted residuals ``(data - mean) * weight`` (frames, bins)."""
 
     def one(t):
-        mean, _ = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
-        return (data[t] - mean) * weight[t]
+        w = (log_floor[t], win_f[t], win_b[t], win_n[t], data[t], weight[t])
+        return (data[t] - problem.fitted_mean(theta, t, *w)) * weight[t]
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
 
@@ -639,6 +742,7 @@ class FitSolution:
     dropped: int = 0
     window_name: str = "hann"
     background: Background | None = field(default=None, repr=False)
+    coherent: bool = False  # the leakage cross term was fitted (fit_map's leakage)
     misfit_scale: np.ndarray | None = None
     bounded: np.ndarray | None = None
 
@@ -709,6 +813,7 @@ def fit_map(
     atol: float = 1e-4,
     throw: bool = False,
     background: xr.Dataset | None = None,
+    leakage: str = "power",
 ) -> FitSolution:
     """Refine detections on a map by fitting the expected map to it.
 
@@ -748,6 +853,13 @@ def fit_map(
         clutter, walls, poles) are held in the model, added in power to the targets', and its
         own noise in the weights; CFAR's starts come from the map less the background.
         Without it the fit sees every bright static return as a target.
+    leakage : {'power', 'coherent'}
+        How each target's echo and the leakage tone's side lobe add. ``power`` (default):
+        the power sum. ``coherent``: in amplitude, at the phase that fits best
+        (:meth:`_Problem.coherent_mean`), on maps where they beat (:func:`leakage_coherent`);
+        it brings IF-simulated 0-deg targets from 2-4 deg off to within 0.5 deg, but moved one
+        target among clutter from 1.8 to 3.0 deg off (the test of the background), so it is
+        not the default yet.
 
     Returns
     -------
@@ -773,6 +885,8 @@ def fit_map(
         raise ValueError(f"starts is {starts!r}, expected an integer >= 1")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps is {max_steps!r}, expected an integer >= 1")
+    if leakage not in LEAKAGE:
+        raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
     mode = str(ds.attrs.get("mode"))
     if mode not in expected.maps.MODES:
         raise ValueError(f"map mode is {mode!r}, expected one of {expected.maps.MODES}")
@@ -796,7 +910,8 @@ def fit_map(
     ).reshape(-1, 2)
     window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
     static = None if background is None else site_background(ds, background, radar=radar)
-    problem = make_problem(radar, mode, window, n_rx, static, data.shape)
+    coherent = leakage == "coherent" and leakage_coherent(ds)
+    problem = make_problem(radar, mode, window, n_rx, static, data.shape, coherent)
     empty = FitSolution(
         *(np.zeros(0) for _ in range(4)),
         covariance=np.zeros((0, PARAMS, PARAMS)),
@@ -1040,6 +1155,7 @@ def fit_map(
         dropped=dropped,
         window_name=window,
         background=static,
+        coherent=coherent,
     )
 
 

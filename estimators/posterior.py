@@ -267,7 +267,10 @@ class _GroupPosterior(eqx.Module):
             power = self.held[g] + self.problem.window_power(
                 own, self.win_f[g], self.win_b[g], leakage=False
             )
-            mean, _ = self.problem.from_power(power, q[g, 3], self.win_f[g], self.win_b[g])
+            # the window's own target's leakage cross term at its profiled phase, as the fit
+            mean = self.problem.coherent_mean(
+                power, q[g, :3], q[g, 3], self.win_f[g], self.win_b[g], self.data[g], self.weight[g]
+            )
             return jnp.sum(((self.data[g] - mean) * self.weight[g]) ** 2)
 
         chi2 = jnp.sum(jax.vmap(one)(jnp.arange(q.shape[0])))
@@ -452,7 +455,13 @@ def sample_posterior(
     data, n_rx = fitmod.map_data(ds)
     mode = solution.mode
     problem = fitmod.make_problem(
-        radar, mode, solution.window_name, n_rx, solution.background, data.shape
+        radar,
+        mode,
+        solution.window_name,
+        n_rx,
+        solution.background,
+        data.shape,
+        solution.coherent,
     )
     size = fitmod._bucket(n)
     params = np.concatenate(

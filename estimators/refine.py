@@ -59,6 +59,7 @@ def detect_refined(
     corner_path=None,
     background: xr.Dataset | None = None,
     glint: Spread | None = None,
+    leakage: str = "power",
 ) -> pd.DataFrame:
     """Refine the detections of a map with ``method`` 'fit' or 'posterior'.
 
@@ -66,6 +67,7 @@ def detect_refined(
     ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
     site without targets, held in the model (:func:`estimators.fit.fit_map`). ``glint``: a
     prior on the bodies' size; the 90% intervals then hold the glint of such bodies.
+    ``leakage``: how an echo and the leakage's side lobe add (:func:`estimators.fit.fit_map`).
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``
     and ``ess``); a map without targets gives an empty table.
@@ -74,7 +76,7 @@ def detect_refined(
         raise ValueError(f"method is {method!r}, expected 'fit' or 'posterior'")
     if glint is not None and not isinstance(glint, Spread):
         raise TypeError(f"glint is a {type(glint).__name__}, expected rotsim.glint.Spread or None")
-    sol = fit_map(ds, detections, radar=radar, background=background)
+    sol = fit_map(ds, detections, radar=radar, background=background, leakage=leakage)
     table = sol.to_frame()
     out = pd.DataFrame(
         {

@@ -1,12 +1,16 @@
 """The sweep's edges: targets at 0, 2, 5, 10 deg and mirrored at 180, 178, 175, 170 deg.
 
     python -m experiments.edges [--seeds 6] [--out results/edges] [--range 9.1] [--rcs -8.1]
+                                [--input model|if] [--no-posterior]
 
 Where the paper's estimates are worst: the beam of a target at 0 or 180 deg is cut in half by
 the sweep, so a centroid is pulled inwards. Each seed makes four maps (0 and 180 deg in one, 2
 and 178 in the next, ...) with the paper's configuration in ``reference`` mode, by the
 map-domain model: the expected map (:mod:`rotsim.expected`) plus Gaussian noise of its own
-variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), rx)``. Morph
+variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), rx)``; with
+``--input if`` by the IF simulator instead (:func:`rotsim.signal.simulate` without ground
+clutter, key ``fold_in(fold_in(key(0), seed), map)``), whose echoes beat coherently with the
+leakage tone's side lobe as a real radar's do. Morph
 (:func:`estimators.morph.detect_map`), the fit and the posterior run on every map; the truth is
 the targets' slant range and azimuth. Writes ``edges.csv`` (a row per seed, target and method)
 and ``summary.csv`` (per angle and method: bias, SD, mean 90% interval width and coverage, and
@@ -28,27 +32,46 @@ from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
 from estimators.refine import detect_refined
 from experiments import metrics
-from rotsim import expected
+from rotsim import expected, maps, signal
 from rotsim.atomic import atomic_path
 from rotsim.signal import Radar
 
 PAIRS = ((0.0, 180.0), (2.0, 178.0), (5.0, 175.0), (10.0, 170.0))
 
 
-def run(seeds: int, out: Path, range_m: float, rcs_dbsm: float, posterior: bool = True):
-    radar = Radar()
+INPUTS = ("model", "if")
+
+
+def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source: str):
+    """One map of ``targets``: drawn from the expected map (``model``) or IF-simulated."""
+    if source == "model":
+        return expected.sample_map(radar, targets, key)
+    if source != "if":
+        raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
+    sweep = signal.simulate(radar, expected.scatterers(radar.config, targets), key)
+    return maps.range_angle_map(sweep, radar.config, mode="reference")
+
+
+def run(
+    seeds: int,
+    out: Path,
+    range_m: float,
+    rcs_dbsm: float,
+    posterior: bool = True,
+    source: str = "model",
+):
+    if source not in INPUTS:
+        raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
+    radar = Radar() if source == "model" else Radar(clutter=signal.no_clutter())
     rows = []
     for seed in range(seeds):
         for p, pair in enumerate(PAIRS):
             truth = np.array([[range_m, a, rcs_dbsm] for a in pair])
             key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), seed), p)
-            ds = expected.sample_map(
-                radar,
-                expected.MapTargets(
-                    range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2]
-                ),
-                key,
+            targets = expected.MapTargets(
+                range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2]
             )
+            ds = edge_map(radar, targets, key, source)
             methods = {"morph": detect_map(ds)}
             methods["fit"] = detect_refined(ds, method="fit", radar=radar)
             if posterior:
@@ -128,8 +151,9 @@ def main() -> None:
     ap.add_argument("--range", type=float, default=9.1, dest="range_m")
     ap.add_argument("--rcs", type=float, default=-8.1, dest="rcs_dbsm")
     ap.add_argument("--no-posterior", action="store_true")
+    ap.add_argument("--input", choices=INPUTS, default="model", dest="source")
     a = ap.parse_args()
-    run(a.seeds, a.out, a.range_m, a.rcs_dbsm, posterior=not a.no_posterior)
+    run(a.seeds, a.out, a.range_m, a.rcs_dbsm, posterior=not a.no_posterior, source=a.source)
 
 
 if __name__ == "__main__":

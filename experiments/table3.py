@@ -2,7 +2,7 @@
 
     rotsim table3 --out DIR [--method morph|cfar|fit|posterior] [--input figure|map]
                   [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
-                  [--glint LATERAL DEPTH]
+                  [--glint LATERAL DEPTH] [--leakage power|coherent]
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
@@ -23,6 +23,8 @@ posterior hold it in their model. The paper's morphological method has no such s
 their scatterers across and along the line of sight in metres (:class:`rotsim.glint.Spread`);
 the 90% intervals then hold the glint of such bodies (:mod:`rotsim.glint`). Table 2's person,
 averaged over heading, has 0.034 and 0.035 m (:func:`rotsim.glint.body_spread`).
+``--leakage coherent`` (fit and posterior): each echo and the leakage tone's side lobe added in
+amplitude at the phase that fits best (:func:`estimators.fit.fit_map`'s ``leakage``).
 
 Table 2 is followed by default (113 targets). ``--text-car`` adds the car of Section 3's text to
 case a (0 deg, 19 m), which Table 2 lacks; with it the paper's "18 zero-angle targets" holds.
@@ -40,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from estimators import crb
-from estimators.fit import INTERVAL_COLUMNS
+from estimators.fit import INTERVAL_COLUMNS, LEAKAGE
 from experiments import metrics
 from rotsim import jaxcache, maps, signal
 from rotsim.atomic import atomic_path, write_text
@@ -123,6 +125,7 @@ def estimate(
     key: jax.Array | None = None,
     background=None,
     glint: Spread | None = None,
+    leakage: str = "power",
 ) -> pd.DataFrame:
     """Detections of one map: morph on renders or the numeric map, CFAR on the map, or the
     fit / posterior (:mod:`estimators.refine`) on the map; ``background`` (CFAR, fit and
@@ -139,7 +142,9 @@ def estimate(
     if method in ("fit", "posterior"):
         from estimators.refine import detect_refined
 
-        return detect_refined(ds, method=method, key=key, background=background, glint=glint)
+        return detect_refined(
+            ds, method=method, key=key, background=background, glint=glint, leakage=leakage
+        )
     if glint is not None:
         raise ValueError(f"--glint is for the fit and the posterior, not {method}")
     if background is not None:
@@ -171,6 +176,7 @@ def score_case(
     frames: int | None,
     background: bool = False,
     glint: Spread | None = None,
+    leakage: str = "power",
 ) -> tuple[list[dict], dict]:
     """Simulate, estimate and match one case: its targets.csv rows and its cases.csv row.
 
@@ -189,6 +195,7 @@ def score_case(
             key=jax.random.fold_in(key, ESTIMATE_TAG),
             background=empty,
             glint=glint,
+            leakage=leakage,
         )
     t = truth(scene)
     bodies = list(scene.targets)
@@ -256,6 +263,7 @@ def run(
     workers: int = 1,
     background: bool = False,
     glint: Spread | None = None,
+    leakage: str = "power",
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary."""
     if method not in METHODS:
@@ -268,6 +276,10 @@ def run(
         raise ValueError("--background: the morphological method has no background step")
     if glint is not None and method not in ("fit", "posterior"):
         raise ValueError(f"--glint is for the fit and the posterior, not {method}")
+    if leakage not in LEAKAGE:
+        raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
+    if leakage != "power" and method not in ("fit", "posterior"):
+        raise ValueError(f"--leakage is for the fit and the posterior, not {method}")
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:
@@ -278,7 +290,18 @@ def run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
-        (case, all_cases.index(case), seed, method, source, text_car, frames, background, glint)
+        (
+            case,
+            all_cases.index(case),
+            seed,
+            method,
+            source,
+            text_car,
+            frames,
+            background,
+            glint,
+            leakage,
+        )
         for case in chosen
     ]
     rows, per_case = [], []
@@ -323,6 +346,7 @@ def run(
         text_car=text_car,
         background=background,
         glint=None if glint is None else [glint.lateral_m, glint.depth_m],
+        leakage=leakage,
     )
 
 

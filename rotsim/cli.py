@@ -166,6 +166,13 @@ def _parser() -> argparse.ArgumentParser:
         "subtracts it, the fit and the posterior hold it in their model (not with morph)",
     )
     _add_glint(t)
+    t.add_argument(
+        "--leakage",
+        choices=("power", "coherent"),
+        default="power",
+        help="fit, posterior: add each echo and the leakage's side lobe in power (default) or "
+        "in amplitude at the phase that fits best",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     w = sub.add_parser(
@@ -240,6 +247,7 @@ def _table3(args: argparse.Namespace) -> int:
         workers=args.workers,
         background=args.background,
         glint=_spread(args.glint),
+        leakage=args.leakage,
     )
     return 0
 

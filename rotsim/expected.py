@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import i0e, i1e
-from jaxtyping import Array, Float
+from jaxtyping import Array, Complex, Float
 
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
@@ -330,6 +330,66 @@ def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
     return tone_power(cfg, amp[None, None], tau[None, None], window_name)[0]
 
 
+def leakage_field(radar: Radar, window_name: str, fft_bins: Array) -> Complex[Array, " bins"]:
+    """The leakage tone's complex FFT in ``fft_bins``: :func:`rotsim.signal._leakage_if`
+    through the window, the same on every chirp and receiver (its power is
+    :func:`leakage_power`)."""
+    cfg = radar.config
+    amp = jnp.sqrt(1e-3 * 10.0 ** (radar.leakage.power_dbm / 10.0))
+    amp = amp * echomod.volts_per_root_watt(cfg) * echomod.counts_per_volt(cfg)
+    tau = 2.0 * radar.leakage.range_m / SPEED_OF_LIGHT
+    s = cfg.slope_hz_per_s
+    cycles = (cfg.f0_hz * tau) % 1.0 + s * tau * cfg.adc_start_s - 0.5 * s * tau * tau
+    nu = s * tau * cfg.samples / cfg.sample_rate_hz
+    coef = amp * cfgmod.if_response(cfg, s * tau) * jnp.exp(2j * jnp.pi * (cycles % 1.0))
+    return coef * window_transform(window_name, cfg.samples, nu - fft_bins)
+
+
+def leakage_cross(
+    radar: Radar,
+    targets: MapTargets,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    frames: Array | None = None,
+    bins: Array | None = None,
+) -> Float[Array, "2 targets frames bins"]:
+    """The cross term of each point target's echo with the leakage tone's side lobe: the
+    power :func:`signal_power` leaves out when it adds the two in power.
+
+    The IF adds them coherently, so a pixel's mean power over the frame's chirps and the
+    receivers is ``|S|^2 + |L|^2 + 2 Re(S L* e^{i psi})``, where ``psi`` is the phase the sweep
+    drew for the target (:func:`rotsim.signal.scatterer_gains`). Returned are the two terms
+    ``X, Y`` with the cross term ``X cos(psi) + Y sin(psi)``, shape (2, targets, frames, bins).
+    ``S`` is the echo's field at the frame's middle chirp (the arm's path and the carrier, as
+    :func:`coherent_power` has it), times the mean over the receivers of their phases and the
+    chirps' mean of the phase the arm turns over the frame (``sinc(N d) / sinc(d)`` for ``d``
+    cycles per chirp): far from the beam's peak the phase spins and the term averages away.
+
+    Without a window (reference and magnitude modes) the side lobe at a faint target's bin is
+    a tenth or more of its echo, and the term is a bump or a dip over the beam's peak that the
+    power sum cannot follow; the Hann window of ``calibrated`` puts it 113 dB down.
+    """
+    cfg = radar.config
+    scat = scatterers(cfg, targets, 1)
+    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
+    mid = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
+    half = 0.5 * (cfg.chirps - 1) * cfgmod.chirp_period(cfg)
+    n_f = mid.shape[0]
+    ends = echomod.echoes(cfg, radar.beam, scat, jnp.concatenate([mid - half, mid + half]))
+    turn = cfg.f0_hz * (ends.ddelay_s[n_f:] - ends.ddelay_s[:n_f])  # cycles over the chirps
+    d = turn / max(cfg.chirps - 1, 1)
+    spin = jnp.sinc(cfg.chirps * d) / jnp.sinc(d)
+    s = cfg.slope_hz_per_s
+    coef = e.amplitude * cfgmod.if_response(cfg, s * e.delay_s)
+    coef = coef * jnp.exp(2j * jnp.pi * beat_cycles(cfg, e)) * spin
+    coef = coef * jnp.mean(jnp.exp(1j * e.rx_phase), axis=-1)  # (frames, k)
+    nu = s * e.delay_s * cfg.samples / cfg.sample_rate_hz
+    field = coef[..., None] * window_transform(win, cfg.samples, nu[..., None] - fft_bins)
+    c = 2.0 * field * jnp.conj(leakage_field(radar, win, fft_bins))  # (frames, k, bins)
+    return jnp.moveaxis(jnp.stack([c.real, -c.imag]), 2, 1)
+
+
 def map_leakage_power(
     radar: Radar, mode: str = "reference", window_name: str = "hann", bins: Array | None = None
 ) -> Float[Array, " bins"]:
@@ -490,8 +550,9 @@ def coherent_power(
     transform; their sum's squared magnitude is the pixel's power. A body's scatterers then
     interfere as the beam turns (glint) where :func:`scatterer_power` adds them in power. The
     phases are held over a frame's chirps (a rigid body's common Doppler does not change its
-    scatterers' relative phases); the leakage tone is added in power (its side lobes at a
-    target's bins are far under the target).
+    scatterers' relative phases); the leakage tone is added in power, which without a window
+    leaves out its cross term with a faint echo (:func:`leakage_cross`, a third of the echo's
+    power at 9 m for -8 dBsm).
     """
     cfg = radar.config
     win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)

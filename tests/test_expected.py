@@ -216,3 +216,46 @@ def test_gradient_matches_finite_differences_in_float64(x64):
         e = jnp.zeros_like(p0).at[i].set(h)
         fd = (float(f(p0 + e)) - float(f(p0 - e))) / (2 * h)
         assert g[i] == pytest.approx(fd, rel=1e-5, abs=1e-8 * abs(float(f(p0)))), i
+
+
+def test_leakage_field_is_the_fft_of_the_simulators_leakage_tone():
+    radar = signal.Radar(clutter=signal.no_clutter())
+    bins = jnp.arange(radar.config.samples)
+    fft = np.fft.fft(np.asarray(signal._leakage_if(radar)))
+    field = np.asarray(expected.leakage_field(radar, "rect", bins))
+    np.testing.assert_allclose(field, fft, atol=1e-3 * np.abs(fft).max())
+    np.testing.assert_allclose(
+        np.abs(field) ** 2,
+        np.asarray(expected.leakage_power(radar, "rect")),
+        rtol=1e-3,
+        atol=1e-6 * np.abs(fft).max() ** 2,
+    )
+
+
+@pytest.mark.parametrize("angle", [0.0, 90.0])
+def test_leakage_cross_term_completes_the_power_sum_to_the_clean_if(angle):
+    """Noise-free IF frames through numpy's FFT, mean |FFT|^2 over chirps and receivers, at a
+    faint target's bins: the power sum misses by a third of the peak; with the cross term at
+    the sweep's drawn phase the model holds it to 1%."""
+    radar = signal.Radar(clutter=signal.no_clutter())
+    cfg = radar.config
+    tg = expected.MapTargets(range_m=9.0, angle_deg=angle, rcs_dbsm=-8.0)
+    scat = expected.scatterers(cfg, tg)
+    draws = signal.draw_sweep(radar, scat, jax.random.key(3))
+    psi = float(jnp.angle(draws.gain[0]))
+    peak = int(np.argmin(np.abs(np.asarray(expected.axes(cfg, "calibrated")[1]) - angle)))
+    frames = jnp.arange(max(peak - 24, 0), min(peak + 24, cfg.frames), 4)
+    bins = jnp.arange(42, 49)  # magnitude-map indices: FFT bins 43-49, the echo's at 9 m
+    echo = expected.signal_power(radar, tg, mode="magnitude", frames=frames, bins=bins)
+    x, y = expected.leakage_cross(radar, tg, mode="magnitude", frames=frames, bins=bins)
+    cross = np.asarray(x[0] * np.cos(psi) + y[0] * np.sin(psi))
+    clean = jax.jit(lambda f: signal.clean_frame(radar, draws, f))
+    meas = np.array(
+        [
+            np.mean(np.abs(np.fft.fft(np.asarray(clean(f)), axis=-1)[..., bins + 1]) ** 2, (0, 1))
+            for f in frames
+        ]
+    )
+    scale = meas.max()
+    assert np.abs(meas - np.asarray(echo)).max() > 0.2 * scale
+    np.testing.assert_allclose(np.asarray(echo) + cross, meas, atol=0.01 * scale)

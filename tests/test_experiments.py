@@ -103,3 +103,11 @@ def test_an_echo_beats_with_the_leakage_side_lobe_near_the_beam_peak(tmp_path):
     assert far["amplitude_sd"] < 0.5 * near["amplitude_sd"]
     assert 0.1 < near["side_lobe_ratio"] < 0.25
     assert (tmp_path / "summary.csv").is_file()
+
+
+def test_edges_names_an_unknown_input(tmp_path):
+    from experiments import edges
+
+    with pytest.raises(ValueError, match="input is 'figure', expected one of"):
+        edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="figure")
+    assert not any(tmp_path.iterdir())  # nothing written

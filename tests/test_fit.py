@@ -349,3 +349,87 @@ def test_a_background_from_another_sweep_is_refused_naming_what_differs():
         fit.site_background(ds, shifted)
     with pytest.raises(TypeError, match="background must be an xarray.Dataset"):
         fit.fit_map(ds, [[8.0, 15.0]], radar=radar, background=np.zeros((160, 138)))
+
+
+def _profile_misfit(g, h, u):
+    return -2.0 * (h @ u) + np.einsum("i...,ij,j...->...", u, g, u)
+
+
+def _circle_minimum(g, h):
+    """The misfit's minimum on the unit circle, independently of the fit's Newton steps: a
+    1e-4 rad grid and a parabola through its three best points."""
+    step = 1e-4
+    psi = np.arange(-np.pi, np.pi, step)
+    q = _profile_misfit(g, h, np.stack([np.cos(psi), np.sin(psi)]))
+    i = int(np.argmin(q))
+    a, b, c = q[i - 1], q[i], q[(i + 1) % q.size]
+    return psi[i] + 0.5 * step * (a - c) / (a - 2.0 * b + c)
+
+
+def test_the_profiled_leakage_phase_is_the_misfits_minimum_with_its_gradient(x64):
+    """Against a grid over the circle, for random G and h: isotropic, elongated and
+    near-degenerate G (near the beam's peak the arm's phase barely turns, so the two terms are
+    almost parallel), weak and strong h; the gradient against finite differences of the
+    grid's minimiser."""
+    rng = np.random.default_rng(7)
+    for aniso in (1.0, 5.0, 1e3):
+        for size in (0.3, 3.0):
+            for _ in range(3):
+                q, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+                g = q @ np.diag([aniso, 1.0]) @ q.T
+                h = rng.normal(size=2) * size * np.sqrt(aniso)
+                u = np.asarray(fit._profile_phase(jnp.asarray(g), jnp.asarray(h)))
+                assert abs(np.hypot(*u) - 1.0) < 1e-12
+                best = _circle_minimum(g, h)
+                assert abs(np.angle(np.exp(1j * (np.arctan2(u[1], u[0]) - best)))) < 1e-6
+                dh = np.array([1e-3, -2e-3]) * np.sqrt(aniso)
+                grad = jax.jvp(
+                    lambda hh, g=g: fit._profile_phase(jnp.asarray(g), hh),
+                    (jnp.asarray(h),),
+                    (jnp.asarray(dh),),
+                )[1]
+                turn = np.angle(
+                    np.exp(1j * (_circle_minimum(g, h + dh) - _circle_minimum(g, h - dh)))
+                )
+                fd = 0.5 * turn * np.array([-u[1], u[0]])  # du = dpsi (-sin, cos)
+                np.testing.assert_allclose(np.asarray(grad), fd, atol=0.02 * np.abs(fd).max())
+    # no target (a dead one's window): a finite value and gradient
+    out, jac = jax.value_and_grad(lambda hh: fit._profile_phase(jnp.zeros((2, 2)), hh)[0])(
+        jnp.zeros(2)
+    )
+    assert np.isfinite(float(out)) and np.all(np.isfinite(np.asarray(jac)))
+
+
+def test_maps_say_whether_their_echoes_beat_with_the_leakage():
+    radar = Radar(config=CFG)
+    tg = expected.MapTargets(range_m=9.0, angle_deg=10.0, rcs_dbsm=0.0)
+    drawn = expected.sample_map(radar, tg, jax.random.key(0))
+    assert not fit.leakage_coherent(drawn)  # the map-domain simulator adds them in power
+    assert fit.leakage_coherent(drawn.assign_attrs(config='{"radar": {}}'))  # IF or a radar
+    calibrated = expected.sample_map(radar, tg, jax.random.key(0), mode="calibrated")
+    assert not fit.leakage_coherent(calibrated.assign_attrs(config='{"radar": {}}'))
+    with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):
+        fit.fit_map(drawn, leakage="amplitude")
+
+
+@pytest.mark.slow
+def test_if_simulated_edge_targets_fit_within_a_degree_with_the_leakage_cross_term():
+    """A faint point (-8 dBsm at 9 m) at 0 deg in IF-simulated reference maps: with the echo
+    and the leakage's side lobe added in power these seeds were fitted 2.65 and -3.74 deg
+    off (SDs 0.84 and 0.75 deg); the profiled cross term brings them within a degree."""
+    from estimators.refine import detect_refined
+    from rotsim import maps, signal
+    from rotsim.targets import PointTarget, scene_scatterers
+
+    radar = Radar(clutter=signal.no_clutter())
+    for seed in (0, 2):
+        scat = scene_scatterers([PointTarget(9.0, 0.0, rcs_dbsm=-8.0, height_m=1.0)])
+        sweep = signal.simulate(radar, scat, jax.random.key(seed))
+        ds = maps.range_angle_map(sweep, radar.config, mode="reference")
+        det = detect_refined(ds, method="fit", radar=radar, leakage="coherent")
+        assert len(det) == 1, det
+        row = det.iloc[0]
+        assert abs(row.angle_deg) < 1.0, (seed, row.angle_deg)
+        assert abs(row.range_m - 9.0) < 0.1, (seed, row.range_m)  # slant from 1 m up
+        assert abs(row.rcs_dbsm + 8.0) < 1.0, (seed, row.rcs_dbsm)
+        assert bool(row.fit_ok), row

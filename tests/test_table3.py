@@ -165,3 +165,11 @@ def test_estimate_cli_errors(tmp_path, capsys):
     assert main(["estimate", str(tmp_path / "none.nc"), "--out", str(tmp_path / "d.csv")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "d.csv").exists()
+
+
+def test_leakage_is_checked_and_refused_for_methods_without_a_model(tmp_path):
+    with pytest.raises(ValueError, match="--leakage is for the fit and the posterior, not cfar"):
+        run(tmp_path / "out", method="cfar", source="map", leakage="coherent", progress=False)
+    with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):
+        run(tmp_path / "out", method="fit", source="map", leakage="amplitude", progress=False)
+    assert not (tmp_path / "out").exists()  # nothing written

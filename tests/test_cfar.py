@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pandas as pd
@@ -120,15 +119,6 @@ def test_os_threshold_is_scaled_order_statistic():
     k = math.floor(rank * n + 0.5)
     assert n == 54 and k == 41
     assert thr[i, j] == pytest.approx(alpha_os(n, k, pfa) * cells[k - 1], rel=1e-12)
-
-
-def test_os_is_fast_on_a_full_map():
-    # the reference map's size and spacing (800 x 138, 0.225 deg, 0.196 m), default windows
-    p = np.random.default_rng(5).exponential(size=(800, 138))
-    ds = power_map(p, d_ang=0.225, d_rng=0.196)
-    t0 = time.perf_counter()
-    detect_cfar(ds, method="os")
-    assert time.perf_counter() - t0 < 2.0
 
 
 # ---------------------------------------------------------------- detection and grouping

@@ -321,13 +321,18 @@ def tone_power(
     return jnp.sum(a2[..., None] * g2, axis=-2)
 
 
-def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
-    """Power of the Tx-to-Rx leakage tone in every FFT bin (the simulator's leakage)."""
+def _leakage_tone(radar: Radar) -> tuple[Array, Array]:
+    """The leakage tone's amplitude (ADC counts) and delay (s)."""
     cfg = radar.config
     amp = jnp.sqrt(1e-3 * 10.0 ** (radar.leakage.power_dbm / 10.0))
     amp = amp * echomod.volts_per_root_watt(cfg) * echomod.counts_per_volt(cfg)
-    tau = 2.0 * radar.leakage.range_m / SPEED_OF_LIGHT
-    return tone_power(cfg, amp[None, None], tau[None, None], window_name)[0]
+    return amp, 2.0 * radar.leakage.range_m / SPEED_OF_LIGHT
+
+
+def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
+    """Power of the Tx-to-Rx leakage tone in every FFT bin (the simulator's leakage)."""
+    amp, tau = _leakage_tone(radar)
+    return tone_power(radar.config, amp[None, None], tau[None, None], window_name)[0]
 
 
 def leakage_field(radar: Radar, window_name: str, fft_bins: Array) -> Complex[Array, " bins"]:
@@ -335,9 +340,7 @@ def leakage_field(radar: Radar, window_name: str, fft_bins: Array) -> Complex[Ar
     through the window, the same on every chirp and receiver (its power is
     :func:`leakage_power`)."""
     cfg = radar.config
-    amp = jnp.sqrt(1e-3 * 10.0 ** (radar.leakage.power_dbm / 10.0))
-    amp = amp * echomod.volts_per_root_watt(cfg) * echomod.counts_per_volt(cfg)
-    tau = 2.0 * radar.leakage.range_m / SPEED_OF_LIGHT
+    amp, tau = _leakage_tone(radar)
     s = cfg.slope_hz_per_s
     cycles = (cfg.f0_hz * tau) % 1.0 + s * tau * cfg.adc_start_s - 0.5 * s * tau * tau
     nu = s * tau * cfg.samples / cfg.sample_rate_hz

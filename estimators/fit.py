@@ -605,11 +605,14 @@ def _raw_moments(problem, theta, log_floor, win_f, win_b, win_n, data):
     """Per window: sum of (data - mean)^2 - var over live pixels, and their count."""
 
     def one(t):
-        _, var = problem.window_model(theta, log_floor[t], win_f[t], win_b[t], win_n[t])
+        f, b = win_f[t], win_b[t]
+        # window_model's variance and fitted_mean's mean from one power (the echoes once)
+        power = problem.window_power(theta[win_n[t]], f, b)
+        _, var = problem.from_power(power, log_floor[t], f, b)
+        var = var + problem.background_var[f[:, None], b[None, :]]
         live = var > 0
         weight = jnp.where(live, 1.0 / jnp.sqrt(jnp.where(live, var, 1.0)), 0.0)
-        w = (log_floor[t], win_f[t], win_b[t], win_n[t], data[t], weight)
-        mean = problem.fitted_mean(theta, t, *w)
+        mean = problem.coherent_mean(power, theta[t], log_floor[t], f, b, data[t], weight)
         return jnp.sum(jnp.where(live, (data[t] - mean) ** 2 - var, 0.0)), jnp.sum(live)
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))

@@ -569,7 +569,11 @@ def _local_fits(
         r = problem.residuals(sol.value, args)
         return sol.value, jnp.sum(r * r), sol.result._value, sol.stats["num_steps"]
 
-    return jax.vmap(lambda s: jax.vmap(one)(idx, s), in_axes=1, out_axes=1)(starts)
+    # one vmap over every (target, start) pair: vmapping the solver's while loop twice traced
+    # its body twice over, which cost more than the fits themselves
+    n, s = starts.shape[:2]
+    out = jax.vmap(one)(jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]))
+    return jax.tree.map(lambda x: x.reshape(n, s, *x.shape[1:]), out)
 
 
 @eqx.filter_jit

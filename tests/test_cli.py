@@ -11,11 +11,6 @@ from rotsim.cli import main
 from rotsim.dataset import load_map
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("ROTSIM_JAX_CACHE", str(tmp_path / "jaxcache"))
-
-
 def test_simulate_then_process_round_trip(tmp_path, capsys):
     out = tmp_path / "e"
     rc = main(

@@ -47,24 +47,15 @@ def _table(out: Path) -> pd.DataFrame:
     return pd.read_parquet(out / "results.parquet")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def compilation_cache(tmp_path_factory):
-    """A persistent compilation cache for this module: Dask workers and the killed run's
-    subprocess then load what this process compiled instead of compiling it again."""
-    import jax
+@pytest.fixture(scope="module")
+def compilation_cache():
+    """The run's persistent compilation cache (tests/conftest.py): Dask workers and the killed
+    run's subprocess load what this process compiled instead of compiling it again."""
+    from rotsim import jaxcache
 
-    path = str(tmp_path_factory.mktemp("jax-cache"))
-    names = (
-        "jax_compilation_cache_dir",
-        "jax_persistent_cache_min_compile_time_secs",
-        "jax_persistent_cache_min_entry_size_bytes",
-    )
-    before = {n: getattr(jax.config, n) for n in names}
-    for n, v in zip(names, (path, 0.0, 0), strict=True):
-        jax.config.update(n, v)
-    yield path
-    for n, v in before.items():
-        jax.config.update(n, v)
+    path = jaxcache.current()
+    assert path, "tests/conftest.py enables the compilation cache for the whole run"
+    return path
 
 
 @pytest.fixture(scope="module")

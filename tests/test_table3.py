@@ -102,7 +102,7 @@ def report_line(flags) -> str:
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):
-    opts = dict(method="cfar", source="map", cases=["aa", "e"], frames=100, progress=False)
+    opts = dict(method="cfar", source="map", cases=["e", "aa"], frames=200, progress=False)
     a = run(tmp_path / "a", **opts)
     b = run(tmp_path / "b", workers=2, **opts)
     assert a["table3"] == b["table3"]

@@ -1,7 +1,7 @@
 """The sweep's edges: targets at 0, 2, 5, 10 deg and mirrored at 180, 178, 175, 170 deg.
 
     python -m experiments.edges [--seeds 6] [--out results/edges] [--range 9.1] [--rcs -8.1]
-                                [--input model|if] [--no-posterior]
+                                [--input model|if] [--leakage power|coherent] [--no-posterior]
 
 Where the paper's estimates are worst: the beam of a target at 0 or 180 deg is cut in half by
 the sweep, so a centroid is pulled inwards. Each seed makes four maps (0 and 180 deg in one, 2
@@ -10,9 +10,9 @@ map-domain model: the expected map (:mod:`rotsim.expected`) plus Gaussian noise 
 variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), rx)``; with
 ``--input if`` by the IF simulator instead (:func:`rotsim.signal.simulate` without ground
 clutter, key ``fold_in(fold_in(key(0), seed), map)``), whose echoes beat coherently with the
-leakage tone's side lobe as a real radar's do. Morph
-(:func:`estimators.morph.detect_map`), the fit and the posterior run on every map; the truth is
-the targets' slant range and azimuth. Writes ``edges.csv`` (a row per seed, target and method)
+leakage tone's side lobe as a real radar's do; ``--leakage coherent`` fits that beat
+(:func:`estimators.fit.fit_map`). Morph (:func:`estimators.morph.detect_map`), the fit and the
+posterior run on every map; the truth is the targets' slant range and azimuth. Writes ``edges.csv`` (a row per seed, target and method)
 and ``summary.csv`` (per angle and method: bias, SD, mean 90% interval width and coverage, and
 the Cramer-Rao bound), and prints the summary.
 """
@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from estimators import crb
+from estimators.fit import LEAKAGE
 from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
 from estimators.refine import detect_refined
@@ -59,9 +60,12 @@ def run(
     rcs_dbsm: float,
     posterior: bool = True,
     source: str = "model",
+    leakage: str = "power",
 ):
     if source not in INPUTS:
         raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
+    if leakage not in LEAKAGE:
+        raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
     radar = Radar() if source == "model" else Radar(clutter=signal.no_clutter())
     rows = []
     for seed in range(seeds):
@@ -73,7 +77,7 @@ def run(
             )
             ds = edge_map(radar, targets, key, source)
             methods = {"morph": detect_map(ds)}
-            methods["fit"] = detect_refined(ds, method="fit", radar=radar)
+            methods["fit"] = detect_refined(ds, method="fit", radar=radar, leakage=leakage)
             if posterior:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", ChainTooShortWarning)
@@ -82,6 +86,7 @@ def run(
                         method="posterior",
                         radar=radar,
                         key=jax.random.fold_in(key, 99),
+                        leakage=leakage,
                     )
             for name, det in methods.items():
                 est = det[["range_m", "angle_deg"]].to_numpy(float).reshape(-1, 2)
@@ -152,8 +157,17 @@ def main() -> None:
     ap.add_argument("--rcs", type=float, default=-8.1, dest="rcs_dbsm")
     ap.add_argument("--no-posterior", action="store_true")
     ap.add_argument("--input", choices=INPUTS, default="model", dest="source")
+    ap.add_argument("--leakage", choices=LEAKAGE, default="power")
     a = ap.parse_args()
-    run(a.seeds, a.out, a.range_m, a.rcs_dbsm, posterior=not a.no_posterior, source=a.source)
+    run(
+        a.seeds,
+        a.out,
+        a.range_m,
+        a.rcs_dbsm,
+        posterior=not a.no_posterior,
+        source=a.source,
+        leakage=a.leakage,
+    )
 
 
 if __name__ == "__main__":

@@ -110,4 +110,6 @@ def test_edges_names_an_unknown_input(tmp_path):
 
     with pytest.raises(ValueError, match="input is 'figure', expected one of"):
         edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="figure")
+    with pytest.raises(ValueError, match="leakage is 'sum', expected one of"):
+        edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="if", leakage="sum")
     assert not any(tmp_path.iterdir())  # nothing written

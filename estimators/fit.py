@@ -150,7 +150,7 @@ FIT_COLUMNS = [
 INTERVAL_COLUMNS = ["range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi"]
 DEAD_RCS_DB = -200.0  # padding targets: no power to speak of
 PARAMS = 4  # range, angle, rcs, log floor
-LEAKAGE = ("power", "coherent")  # how an echo and the leakage's side lobe add (fit_map)
+LEAKAGE = expected.LEAKAGE  # how an echo and the leakage's side lobe add (fit_map)
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
 NEIGHBOURS = 8  # targets summed in each window's model: its own and the 7 nearest
 RCS_BOX_DB = (-80.0, 80.0)  # the RCS a fit may reach, and the posterior's prior
@@ -493,15 +493,18 @@ def _profile_phase(g: jax.Array, h: jax.Array, steps: int = 6) -> jax.Array:
 def leakage_coherent(ds: xr.Dataset) -> bool:
     """Whether the map's echoes beat with the leakage's side lobe: maps without a window
     (reference, magnitude) from the IF simulator or a real radar. The map-domain simulator
-    (:mod:`rotsim.mapsim`, config ``simulator`` ``map-domain``) adds the two in power, and
-    the Hann window of ``calibrated`` puts the side lobe 113 dB down."""
+    (:mod:`rotsim.mapsim`, config ``simulator`` ``map-domain``) adds the two in power unless
+    it drew them with ``leakage='coherent'`` (config ``leakage``), and the Hann window of
+    ``calibrated`` puts the side lobe 113 dB down."""
     if str(ds.attrs.get("mode")) == "calibrated":
         return False
     try:
-        simulator = json.loads(ds.attrs["config"]).get("simulator")
+        config = json.loads(ds.attrs["config"])
     except (KeyError, TypeError, json.JSONDecodeError):
-        simulator = None
-    return simulator != "map-domain"
+        config = {}
+    if not isinstance(config, dict) or config.get("simulator") != "map-domain":
+        return True
+    return config.get("leakage") == "coherent"
 
 
 def beamwidth_deg(radar: Radar) -> float:

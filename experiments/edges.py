@@ -12,9 +12,10 @@ variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), r
 clutter, key ``fold_in(fold_in(key(0), seed), map)``), whose echoes beat coherently with the
 leakage tone's side lobe as a real radar's do; ``--leakage coherent`` fits that beat
 (:func:`estimators.fit.fit_map`). Morph (:func:`estimators.morph.detect_map`), the fit and the
-posterior run on every map; the truth is the targets' slant range and azimuth. Writes ``edges.csv`` (a row per seed, target and method)
-and ``summary.csv`` (per angle and method: bias, SD, mean 90% interval width and coverage, and
-the Cramer-Rao bound), and prints the summary.
+posterior run on every map; the truth is the targets' slant range and azimuth. Writes
+``edges.csv`` (a row per seed, target and method) and ``summary.csv`` (per angle and method:
+bias, SD, mean 90% interval width and coverage, and the Cramer-Rao bound), and prints the
+summary.
 """
 
 from __future__ import annotations

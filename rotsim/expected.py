@@ -52,6 +52,10 @@ WINDOW_COEFS = {
 }
 
 
+# how an echo and the leakage tone's side lobe add (mapsim.simulate_map, fit.fit_map)
+LEAKAGE = ("power", "coherent")
+
+
 def _vec(x) -> Array:
     return jnp.atleast_1d(jnp.asarray(x, dtype=float))
 
@@ -373,8 +377,43 @@ def leakage_cross(
     a tenth or more of its echo, and the term is a bump or a dip over the beam's peak that the
     power sum cannot follow; the Hann window of ``calibrated`` puts it 113 dB down.
     """
+    coef, rx, w, leak = _beat_parts(
+        radar, scatterers(radar.config, targets, 1), mode, window_name, frames, bins
+    )
+    field = (coef * jnp.mean(rx, axis=-1))[..., None] * w
+    c = 2.0 * field * jnp.conj(leak)  # (frames, k, bins)
+    return jnp.moveaxis(jnp.stack([c.real, -c.imag]), 2, 1)
+
+
+def leakage_beat(
+    radar: Radar,
+    scat: Scatterers,
+    gain: Array,
+    *,
+    mode: str = "reference",
+    window_name: str = "hann",
+    frames: Array | None = None,
+    bins: Array | None = None,
+) -> Float[Array, "rx frames bins"]:
+    """The power the scatterers' echoes and the leakage tone add when they add coherently, per
+    receiver: ``2 Re(S_r L*)`` with ``S_r`` the sum of the scatterers' fields (complex ``gain``
+    each, e.g. :func:`rotsim.signal.scatterer_gains`) on receiver ``r``, and the chirps' mean
+    of the phase the arm turns over the frame, as :func:`leakage_cross` has them.
+
+    Added to :func:`scatterer_power` or :func:`coherent_power` (which add the leakage in power)
+    it gives the IF's mean power over a frame's chirps; :func:`rotsim.mapsim.simulate_map`
+    draws maps with it for ``leakage='coherent'``.
+    """
+    coef, rx, w, leak = _beat_parts(radar, scat, mode, window_name, frames, bins)
+    field = jnp.einsum("fkr,fkb->rfb", (coef * gain)[..., None] * rx, w)
+    return 2.0 * jnp.real(field * jnp.conj(leak))
+
+
+def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins):
+    """Per scatterer and frame: the echo's field coefficient at the middle chirp times the
+    chirps' mean of the arm's phase turn (frames, k), the receivers' phases (frames, k, rx),
+    the window's transform (frames, k, bins); and the leakage's field in the bins."""
     cfg = radar.config
-    scat = scatterers(cfg, targets, 1)
     win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
     mid = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     half = 0.5 * (cfg.chirps - 1) * cfgmod.chirp_period(cfg)
@@ -386,11 +425,9 @@ def leakage_cross(
     s = cfg.slope_hz_per_s
     coef = e.amplitude * cfgmod.if_response(cfg, s * e.delay_s)
     coef = coef * jnp.exp(2j * jnp.pi * beat_cycles(cfg, e)) * spin
-    coef = coef * jnp.mean(jnp.exp(1j * e.rx_phase), axis=-1)  # (frames, k)
     nu = s * e.delay_s * cfg.samples / cfg.sample_rate_hz
-    field = coef[..., None] * window_transform(win, cfg.samples, nu[..., None] - fft_bins)
-    c = 2.0 * field * jnp.conj(leakage_field(radar, win, fft_bins))  # (frames, k, bins)
-    return jnp.moveaxis(jnp.stack([c.real, -c.imag]), 2, 1)
+    w = window_transform(win, cfg.samples, nu[..., None] - fft_bins)
+    return coef, jnp.exp(1j * e.rx_phase), w, leakage_field(radar, win, fft_bins)
 
 
 def map_leakage_power(
@@ -554,7 +591,7 @@ def coherent_power(
     interfere as the beam turns (glint) where :func:`scatterer_power` adds them in power. The
     phases are held over a frame's chirps (a rigid body's common Doppler does not change its
     scatterers' relative phases); the leakage tone is added in power, which without a window
-    leaves out its cross term with a faint echo (:func:`leakage_cross`, a third of the echo's
+    leaves out its cross term with a faint echo (:func:`leakage_beat`, a third of the echo's
     power at 9 m for -8 dBsm).
     """
     cfg = radar.config

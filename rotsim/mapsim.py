@@ -22,6 +22,12 @@ phases and Swerling factors for the same key (:func:`rotsim.signal.scatterer_gai
 interfere as the beam turns and the rotor arm moves the antenna (glint); by default they add in
 power, as the expected map has them.
 
+With ``leakage="coherent"`` every echo also beats with the leakage tone's side lobe at the
+IF simulator's phase for the key (:func:`rotsim.expected.leakage_beat`, per receiver), as a real
+radar's echoes do: without a window (reference and magnitude maps) that is a bump or a dip of
+up to a third of a faint target's power over its beam's peak, whose sign the sweep's phase sets.
+By default the leakage adds in power, as the expected map has it.
+
 What it leaves out, by design: clutter and bright static returns (random draws of the IF
 simulator's ground; the sweeps ask how accuracy depends on the radar, not on one draw of a
 street), and the correlation of neighbouring bins that a
@@ -64,6 +70,7 @@ def simulate_map(
     window_name: str = "hann",
     noise: str = "chirps",
     speckle: bool = False,
+    leakage: str = "power",
 ) -> xr.Dataset:
     """A map of ``targets`` drawn in the map domain (see the module docstring).
 
@@ -88,6 +95,9 @@ def simulate_map(
         for ``key`` (:func:`rotsim.signal.scatterer_gains`, :func:`rotsim.expected.coherent_power`)
         instead of in power: a body's scatterers interfere as the beam turns (glint), each
         receiver with its own phases. Default False (the expected map's power sum).
+    leakage : {'power', 'coherent'}
+        How the echoes and the leakage tone add: in power (default, as the expected map) or
+        coherently, at the IF simulator's scatterer phases for ``key``.
 
     Returns
     -------
@@ -111,6 +121,8 @@ def simulate_map(
         raise ValueError(f"noise is {noise!r}, expected one of {NOISE_MODELS}")
     if not isinstance(speckle, bool):
         raise TypeError(f"speckle is {speckle!r}, expected True or False")
+    if leakage not in expected.LEAKAGE:
+        raise ValueError(f"leakage is {leakage!r}, expected one of {expected.LEAKAGE}")
     cfg = radar.config
     if isinstance(targets, expected.MapTargets):
         # extended targets as 5 x 5 scatterers over their extents, points as one
@@ -125,19 +137,28 @@ def simulate_map(
             f"targets is a {type(targets).__name__}, expected rotsim.expected.MapTargets or "
             "rotsim.echoes.Scatterers"
         )
-    power = _power(radar, scat, factor, key, mode, window_name, speckle)
+    power = _power(radar, scat, factor, key, mode, window_name, speckle, leakage == "coherent")
     values = _draw(radar, power, key, mode, window_name, noise)
-    return _as_map(cfg, np.asarray(values, dtype=float), mode, window_name)
+    return _as_map(cfg, np.asarray(values, dtype=float), mode, window_name, leakage)
 
 
-@functools.partial(jax.jit, static_argnames=("mode", "window_name", "speckle"))
-def _power(radar, scat, factor, key, mode, window_name, speckle):
+@functools.partial(jax.jit, static_argnames=("mode", "window_name", "speckle", "beat"))
+def _power(radar, scat, factor, key, mode, window_name, speckle, beat):
+    gain = scatterer_gains(scat, key)  # Swerling factors and phases as the IF simulator's
     if speckle:
-        gain = scatterer_gains(scat, key)  # Swerling factors and phases as the IF simulator's
-        return expected.coherent_power(radar, scat, gain, mode=mode, window_name=window_name)
-    return expected.scatterer_power(
-        radar, scat, mode=mode, window_name=window_name, power_factor=factor
-    )
+        power = expected.coherent_power(radar, scat, gain, mode=mode, window_name=window_name)
+    else:
+        power = expected.scatterer_power(
+            radar, scat, mode=mode, window_name=window_name, power_factor=factor
+        )
+        # the beat's amplitude is the power sum's: its Swerling factor, the IF's phase
+        amp = jnp.ones(scat.count) if factor is None else jnp.sqrt(factor)
+        gain = amp * jnp.exp(1j * jnp.angle(gain))
+    if not beat:
+        return power
+    cross = expected.leakage_beat(radar, scat, gain, mode=mode, window_name=window_name)
+    # |S + L|^2 >= 0: the beat can only go below -(|S|^2 + |L|^2) by float rounding
+    return jnp.maximum(power + cross, 0.0)
 
 
 @functools.partial(jax.jit, static_argnames=("mode", "window_name", "noise"))
@@ -178,7 +199,7 @@ def _draw(radar, power, key, mode, window_name, noise) -> Float[Array, "rx frame
     return jnp.where(index < maps.REFERENCE_ZERO, 0.0, values)
 
 
-def _as_map(cfg, values: np.ndarray, mode: str, window_name: str) -> xr.Dataset:
+def _as_map(cfg, values: np.ndarray, mode: str, window_name: str, leakage: str) -> xr.Dataset:
     from rotsim.dataset import make_map
 
     rng, ang = expected.axes(cfg, mode)
@@ -194,5 +215,6 @@ def _as_map(cfg, values: np.ndarray, mode: str, window_name: str) -> xr.Dataset:
             "radar": cfgmod.to_dict(cfg),
             "window": window_name if mode == "calibrated" else None,
             "simulator": "map-domain",
+            "leakage": leakage,  # how its echoes and the leakage add (fit.leakage_coherent)
         },
     )

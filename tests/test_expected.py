@@ -236,7 +236,7 @@ def test_leakage_field_is_the_fft_of_the_simulators_leakage_tone():
 def test_leakage_cross_term_completes_the_power_sum_to_the_clean_if(angle):
     """Noise-free IF frames through numpy's FFT, mean |FFT|^2 over chirps and receivers, at a
     faint target's bins: the power sum misses by a third of the peak; with the cross term at
-    the sweep's drawn phase the model holds it to 1%."""
+    the sweep's drawn phase the model holds it to 1%, and on every receiver with its beat."""
     radar = signal.Radar(clutter=signal.no_clutter())
     cfg = radar.config
     tg = expected.MapTargets(range_m=9.0, angle_deg=angle, rcs_dbsm=-8.0)
@@ -250,12 +250,20 @@ def test_leakage_cross_term_completes_the_power_sum_to_the_clean_if(angle):
     x, y = expected.leakage_cross(radar, tg, mode="magnitude", frames=frames, bins=bins)
     cross = np.asarray(x[0] * np.cos(psi) + y[0] * np.sin(psi))
     clean = jax.jit(lambda f: signal.clean_frame(radar, draws, f))
-    meas = np.array(
+    per_rx = np.array(
         [
-            np.mean(np.abs(np.fft.fft(np.asarray(clean(f)), axis=-1)[..., bins + 1]) ** 2, (0, 1))
+            np.mean(np.abs(np.fft.fft(np.asarray(clean(f)), axis=-1)[..., bins + 1]) ** 2, 0)
             for f in frames
         ]
-    )
+    )  # (frames, rx, bins): the chirps' mean
+    meas = per_rx.mean(axis=1)
     scale = meas.max()
     assert np.abs(meas - np.asarray(echo)).max() > 0.2 * scale
     np.testing.assert_allclose(np.asarray(echo) + cross, meas, atol=0.01 * scale)
+    # each receiver on its own (its phase; the chirps' mean alone), as the map-domain draw has it
+    beat = expected.leakage_beat(
+        radar, scat, draws.gain, mode="magnitude", frames=frames, bins=bins
+    )
+    model = np.asarray(echo)[None] + np.asarray(beat)
+    np.testing.assert_allclose(model, per_rx.transpose(1, 0, 2), atol=0.01 * scale)
+    np.testing.assert_allclose(np.asarray(beat).mean(0), cross, atol=1e-4 * scale)

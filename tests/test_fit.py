@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from estimators import fit
-from rotsim import expected
+from rotsim import expected, mapsim
 from rotsim.config import RadarConfig
 from rotsim.signal import Radar
 
@@ -408,6 +408,9 @@ def test_maps_say_whether_their_echoes_beat_with_the_leakage():
     assert fit.leakage_coherent(drawn.assign_attrs(config='{"radar": {}}'))  # IF or a radar
     calibrated = expected.sample_map(radar, tg, jax.random.key(0), mode="calibrated")
     assert not fit.leakage_coherent(calibrated.assign_attrs(config='{"radar": {}}'))
+    # drawn with the beat: the map says so
+    beat = mapsim.simulate_map(radar, tg, jax.random.key(0), noise="gaussian", leakage="coherent")
+    assert fit.leakage_coherent(beat)
     with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):
         fit.fit_map(drawn, leakage="amplitude")
 

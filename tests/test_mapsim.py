@@ -188,6 +188,45 @@ def test_speckle_follows_the_if_simulators_glint_and_the_power_sum_does_not():
     assert chi2(if_map, summed) > 10.0, chi2(if_map, summed)
 
 
+def test_coherent_leakage_follows_the_if_simulators_beat_and_the_power_sum_does_not():
+    """A faint point at the sweep's edge (-3 dBsm, 9 m, 0 deg; magnitude maps, no window), one
+    key: on the pixels where the beat moves the mean by over half an SD, the IF map and the
+    map-domain draw with ``leakage='coherent'`` scatter about the model with the beat by their
+    noise alone (chi-square per pixel about 1), while about the power sum the IF map is off by
+    more than its noise; a bad ``leakage`` is refused."""
+    # the paper's 0.225 deg per frame and 128 chirps: how far the arm turns the echo's phase
+    # over a frame's chirps sets how much of the beat is left in their mean
+    cfg = RadarConfig(frames=80, fov_deg=18.0)
+    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+    t = expected.MapTargets(range_m=9.0, angle_deg=0.0, rcs_dbsm=-3.0)
+    scat = expected.scatterers(cfg, t)
+    key = jax.random.key(2)
+    stream = signal.simulate(radar, scat, key, chunk=20, adc=False)
+    if_map = maps.range_angle_map(stream, cfg, mode="magnitude").intensity.values
+    md_map = mapsim.simulate_map(radar, t, key, mode="magnitude", leakage="coherent")
+    gain = signal.scatterer_gains(scat, key)
+    beat = np.asarray(expected.leakage_beat(radar, scat, gain, mode="magnitude"))
+    summed = np.broadcast_to(np.asarray(_summed(radar, scat, mode="magnitude")), beat.shape)
+    with_beat = expected.map_from_power(radar, summed + beat, mode="magnitude")
+    without = expected.map_from_power(radar, summed, mode="magnitude")
+    sd = np.sqrt(np.asarray(with_beat.variance))
+    strong = np.abs(np.asarray(with_beat.mean) - np.asarray(without.mean)) > 0.5 * sd
+    p = int(strong.sum())
+    assert p > 100, p
+
+    def chi2(x, m):
+        return float(
+            np.sum((x - np.asarray(m.mean))[strong] ** 2 / np.asarray(m.variance)[strong]) / p
+        )
+
+    tol = 5.0 * np.sqrt(2.0 / p)
+    for x in (if_map, md_map.intensity.values):
+        assert abs(chi2(x, with_beat) - 1.0) < tol, chi2(x, with_beat)
+    assert chi2(if_map, without) > max(1.0 + 3.0 * tol, chi2(if_map, with_beat) + 1.0)
+    with pytest.raises(ValueError, match="leakage is 'sum', expected one of"):
+        mapsim.simulate_map(radar, t, key, leakage="sum")
+
+
 def test_extended_targets_are_drawn_over_their_extent_and_quad_one_refuses_them():
     """An extent of 1.2 m is 5 x 5 scatterers over it (the same draw as those scatterers given
     directly), not a point at its centre; a point model of it raises, naming the extents."""

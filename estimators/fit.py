@@ -1101,6 +1101,20 @@ def fit_map(
         problem, data, kept[:, :3], f1, b1, hf, hb, window_m, window_deg, mode
     )
     params[:m, 2:] = kept[:, 2:]  # the fitted RCS and floor, not _prepare's starts
+    if problem.coherent:
+        params = _edge_restarts(
+            problem,
+            params,
+            real,
+            cfg,
+            beamwidth_deg(radar),
+            win_f,
+            win_b,
+            win_n,
+            wdata,
+            max_steps,
+            tol,
+        )
     vals, res, nsteps, weight, mismatch = _refit(
         problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
     )
@@ -1310,6 +1324,44 @@ def _rcs_grid(problem, theta, held, log_floor, grid, offsets, win_f, win_b, win_
         return jax.vmap(lambda u: jax.vmap(lambda g: chi2(u, g))(grid))(units)
 
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
+
+
+def _edge_restarts(problem, params, real, cfg, beam_deg, win_f, win_b, win_n, wdata, steps, tol):
+    """Targets within a beamwidth of the sweep's ends solved again from the end itself; the
+    lower chi-square in the target's window wins.
+
+    With the leakage's cross term the misfit of a half-cut beam has a second minimum 7-9 deg
+    inward, where the detectors' centroids put the start (measured on IF maps at 180 deg:
+    172.8 deg from the detectors against 179.9 deg from the truth)."""
+    lo = float(cfg.start_deg)
+    hi = lo + float(cfg.fov_deg)
+    ang = params[:, 1]
+    edge = real & ((ang - lo < beam_deg) | (hi - ang < beam_deg))
+    if not edge.any():
+        return params
+    alt = params.copy()
+    alt[:, 1] = np.where(edge, np.where(ang - lo < hi - ang, lo, hi), ang)
+    th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
+    mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
+    weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
+    vals, chi2, _, _ = _local_fits(
+        problem,
+        th,
+        lf,
+        jnp.asarray(np.stack([params, alt], axis=1)),
+        jnp.arange(params.shape[0]),
+        win_f,
+        win_b,
+        win_n,
+        wdata,
+        weight,
+        steps,
+        tol,
+    )
+    pick = np.argmin(np.asarray(chi2), axis=1)
+    out = params.copy()
+    out[edge] = np.array(vals)[np.arange(params.shape[0]), pick][edge]
+    return out
 
 
 def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):

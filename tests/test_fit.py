@@ -436,3 +436,25 @@ def test_if_simulated_edge_targets_fit_within_a_degree_with_the_leakage_cross_te
         assert abs(row.range_m - 9.0) < 0.1, (seed, row.range_m)  # slant from 1 m up
         assert abs(row.rcs_dbsm + 8.0) < 1.0, (seed, row.rcs_dbsm)
         assert bool(row.fit_ok), row
+
+
+@pytest.mark.slow
+def test_coherent_edge_targets_are_restarted_from_the_sweeps_end():
+    """The edge experiment's IF maps of seeds 0 and 3 (``experiments.edges``: -8.1 dBsm at
+    9.1 m, 0 and 180 deg in one map): with the cross term, the misfit of a half-cut beam has a
+    second minimum 7-9 deg inward, where the detectors start it. Without the restart from the
+    sweep's end the 180 deg targets ended at 172.8 and 171.1 deg; with it, within a degree."""
+    from experiments.edges import edge_map
+    from rotsim import signal
+
+    radar = Radar(clutter=signal.no_clutter())
+    truth = expected.MapTargets(range_m=[9.1, 9.1], angle_deg=[0.0, 180.0], rcs_dbsm=[-8.1, -8.1])
+    for seed in (0, 3):
+        key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), seed), 0)
+        ds = edge_map(radar, truth, key, "if")
+        got = fit.fit_map(ds, radar=radar, leakage="coherent").to_frame()
+        assert len(got) == 2, got
+        for want in (0.0, 180.0):
+            err = np.min(np.abs(got["angle_deg"].to_numpy() - want))
+            assert err < 1.0, (seed, want, got[["range_m", "angle_deg"]])
+        assert got["fit_ok"].all(), got

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -26,6 +27,9 @@ from numpy.lib.stride_tricks import sliding_window_view
 from estimators import cfar
 from rotsim import config as cfgmod
 from rotsim import maps
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_expected import _time  # noqa: E402  (best of n, after one warm-up call)
 
 
 def _padded(p: np.ndarray, ha: int, hr: int) -> np.ndarray:
@@ -60,16 +64,6 @@ def numpy_threshold(
 
 
 PFA = 1e-4
-
-
-def _time(fn, repeats: int) -> float:
-    fn()
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:

@@ -1065,7 +1065,9 @@ def fit_map(
         held[members] = sol[:, :3]
 
     # 3. mismatch variance by moments, new weights, refit every target from its best start
-    vals, _, _, weight, _ = _refit(problem, best, win_f, win_b, win_n, wdata, real, max_steps, tol)
+    vals, _, _, weight, _, _ = _refit(
+        problem, best, win_f, win_b, win_n, wdata, real, max_steps, tol
+    )
     best = np.array(vals)[:, 0]
     best[~real] = np.concatenate([theta, log_floor[:, None]], axis=1)[~real]
 
@@ -1115,7 +1117,7 @@ def fit_map(
             max_steps,
             tol,
         )
-    vals, res, nsteps, weight, mismatch = _refit(
+    vals, res, nsteps, weight, mismatch, _ = _refit(
         problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
     )
     value = np.array(vals)[:, 0]
@@ -1341,22 +1343,9 @@ def _edge_restarts(problem, params, real, cfg, beam_deg, win_f, win_b, win_n, wd
         return params
     alt = params.copy()
     alt[:, 1] = np.where(edge, np.where(ang - lo < hi - ang, lo, hi), ang)
-    th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
-    mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
-    weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
-    vals, chi2, _, _ = _local_fits(
-        problem,
-        th,
-        lf,
-        jnp.asarray(np.stack([params, alt], axis=1)),
-        jnp.arange(params.shape[0]),
-        win_f,
-        win_b,
-        win_n,
-        wdata,
-        weight,
-        steps,
-        tol,
+    both = np.stack([params, alt], axis=1)
+    vals, _, _, _, _, chi2 = _refit(
+        problem, params, win_f, win_b, win_n, wdata, real, steps, tol, starts=both
     )
     pick = np.argmin(np.asarray(chi2), axis=1)
     out = params.copy()
@@ -1364,17 +1353,18 @@ def _edge_restarts(problem, params, real, cfg, beam_deg, win_f, win_b, win_n, wd
     return out
 
 
-def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
+def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol, starts=None):
     """Mismatch variance by moments and weights at ``params`` (targets, 4), then one solve of
-    every target from there: values, result codes, steps, the weights and the mismatch."""
+    every target from there (or from each of ``starts``, (targets, S, 4)): values, result
+    codes, steps, the weights, the mismatch and each solve's chi-square."""
     th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
     mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
     weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
-    vals, _, res, steps = _local_fits(
+    vals, chi2, res, steps = _local_fits(
         problem,
         th,
         lf,
-        jnp.asarray(params[:, None, :]),
+        jnp.asarray(params[:, None, :] if starts is None else starts),
         jnp.arange(params.shape[0]),
         win_f,
         win_b,
@@ -1384,7 +1374,7 @@ def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol):
         max_steps,
         tol,
     )
-    return vals, res, steps, weight, mismatch
+    return vals, res, steps, weight, mismatch, chi2
 
 
 def _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real) -> np.ndarray:

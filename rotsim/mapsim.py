@@ -157,7 +157,8 @@ def _power(radar, scat, factor, key, mode, window_name, speckle, beat):
     if not beat:
         return power
     cross = expected.leakage_beat(radar, scat, gain, mode=mode, window_name=window_name)
-    # |S + L|^2 >= 0: the beat can only go below -(|S|^2 + |L|^2) by float rounding
+    # one scatterer's |S|^2 + |L|^2 + beat is |S + L|^2 >= 0; several, in power with their
+    # beats kept, can dip below zero where they would have interfered: a power is not negative
     return jnp.maximum(power + cross, 0.0)
 
 

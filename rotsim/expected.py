@@ -414,7 +414,7 @@ def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins)
     chirps' mean of the arm's phase turn (frames, k), the receivers' phases (frames, k, rx),
     the window's transform (frames, k, bins); and the leakage's field in the bins."""
     cfg = radar.config
-    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
+    win, fft_bins, coef, rx, w = _echo_fields(radar, scat, mode, window_name, frames, bins)
     mid = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     half = 0.5 * (cfg.chirps - 1) * cfgmod.chirp_period(cfg)
     n_f = mid.shape[0]
@@ -422,12 +422,21 @@ def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins)
     turn = cfg.f0_hz * (ends.ddelay_s[n_f:] - ends.ddelay_s[:n_f])  # cycles over the chirps
     d = turn / max(cfg.chirps - 1, 1)
     spin = jnp.sinc(cfg.chirps * d) / jnp.sinc(d)
-    s = cfg.slope_hz_per_s
-    coef = e.amplitude * cfgmod.if_response(cfg, s * e.delay_s)
-    coef = coef * jnp.exp(2j * jnp.pi * beat_cycles(cfg, e)) * spin
-    nu = s * e.delay_s * cfg.samples / cfg.sample_rate_hz
+    return coef * spin, rx, w, leakage_field(radar, win, fft_bins)
+
+
+def _echo_fields(radar: Radar, scat: Scatterers, mode, window_name, frames, bins):
+    """The map's window and FFT bins; per scatterer and frame the echo's field coefficient at
+    the middle chirp (its amplitude, the IF chain, the IF simulator's beat phase; frames, k),
+    the receivers' phases (frames, k, rx) and the window's transform (frames, k, bins)."""
+    cfg = radar.config
+    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
+    tau, s = e.delay_s, cfg.slope_hz_per_s
+    coef = e.amplitude * cfgmod.if_response(cfg, s * tau)
+    coef = coef * jnp.exp(2j * jnp.pi * beat_cycles(cfg, e))
+    nu = s * tau * cfg.samples / cfg.sample_rate_hz
     w = window_transform(win, cfg.samples, nu[..., None] - fft_bins)
-    return coef, jnp.exp(1j * e.rx_phase), w, leakage_field(radar, win, fft_bins)
+    return win, fft_bins, coef, jnp.exp(1j * e.rx_phase), w
 
 
 def map_leakage_power(
@@ -594,15 +603,8 @@ def coherent_power(
     leaves out its cross term with a faint echo (:func:`leakage_beat`, a third of the echo's
     power at 9 m for -8 dBsm).
     """
-    cfg = radar.config
-    win, fft_bins, e = _frame_echoes(radar, scat, mode, window_name, frames, bins)
-    tau, s = e.delay_s, cfg.slope_hz_per_s
-    phase = jnp.exp(2j * jnp.pi * beat_cycles(cfg, e))  # the IF simulator's, per chirp
-    coef = e.amplitude * cfgmod.if_response(cfg, s * tau) * phase
-    coef = (coef * gain)[..., None] * jnp.exp(1j * e.rx_phase)  # (frames, k, rx)
-    nu = s * tau * cfg.samples / cfg.sample_rate_hz
-    w = window_transform(win, cfg.samples, nu[..., None] - fft_bins)  # (frames, k, bins)
-    field = jnp.einsum("fkr,fkb->rfb", coef, w)
+    win, fft_bins, coef, rx, w = _echo_fields(radar, scat, mode, window_name, frames, bins)
+    field = jnp.einsum("fkr,fkb->rfb", (coef * gain)[..., None] * rx, w)
     power = field.real**2 + field.imag**2
     if leakage:
         power = power + leakage_power(radar, win)[fft_bins][None, None, :]

@@ -59,7 +59,7 @@ def compilation_cache():
 
 
 @pytest.fixture(scope="module")
-def local_run(tmp_path_factory, compilation_cache):
+def local_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("local")
     grid = _grid(tmp)
     info = sweep.run(grid, tmp / "out", progress=False)

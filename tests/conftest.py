@@ -1,5 +1,5 @@
-"""Strict test set-up: warnings are errors (pyproject), shapes are checked at run time, and the
-shared data folder is found through ROTSIM_DATA (default ../shared/data beside the checkout).
+"""Strict test set-up: warnings are errors (pyproject), and the shared data folder is found
+through ROTSIM_DATA (default ../shared/data beside the checkout).
 
 The whole run shares one persistent compilation cache (``$ROTSIM_JAX_CACHE``, else a fresh
 temporary folder removed at the end): pytest-xdist's workers, the CLI's and table3's worker

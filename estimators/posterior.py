@@ -154,6 +154,15 @@ def laplace_move(mean: np.ndarray, cov: np.ndarray, *, dof: float = LAPLACE_DOF)
     return emcee.moves.MHMove(propose, ndim=d)
 
 
+def autocorr_time(chain: np.ndarray) -> np.ndarray:
+    """Each parameter's integrated autocorrelation time (emcee's estimator, steps) of a chain
+    ``(steps, walkers, ndim)``; ``inf`` for a parameter no walker has moved (its
+    autocorrelation is 0 / 0: not converged), without numpy's divide warning."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True, tol=0), dtype=float)
+    return np.where(np.isfinite(t), t, np.inf)
+
+
 def run_emcee(
     log_prob,
     p0: np.ndarray,
@@ -201,27 +210,28 @@ def run_emcee(
     )
     sampler.random_state = np.random.RandomState(seed).get_state()
 
-    def tau_of(chain):
-        # a parameter whose walkers have not moved has no finite tau: not converged
-        t = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True, tol=0), dtype=float)
-        return np.where(np.isfinite(t), t, np.inf)
-
     done = min_steps if min_steps is not None else steps
     state = sampler.run_mcmc(p0, done, progress=False)
     chain = np.asarray(sampler.get_chain(discard=burn))  # (done - burn, walkers, ndim)
-    tau = tau_of(chain)
+    tau = autocorr_time(chain)
     while done < steps and chain.shape[0] < 50 * np.max(tau):
         more = min(check_every, steps - done)
         state = sampler.run_mcmc(state, more, progress=False)
         done += more
         chain = np.asarray(sampler.get_chain(discard=burn))
-        tau = tau_of(chain)
+        tau = autocorr_time(chain)
     kept = done - burn
     short = bool(kept < 50 * np.max(tau))
     if short:
+        stuck = np.flatnonzero(~np.isfinite(tau))
+        why = (
+            f"parameter(s) {stuck.tolist()} did not move in any walker (no finite tau)"
+            if stuck.size
+            else f"tau up to {np.max(tau):.1f} steps"
+        )
         warnings.warn(
             f"the chain keeps {kept} steps, under 50 autocorrelation times "
-            f"(tau up to {np.max(tau):.1f} steps): run more steps for reliable tau and ESS",
+            f"({why}): run more steps for reliable tau and ESS",
             ChainTooShortWarning,
             stacklevel=2,
         )

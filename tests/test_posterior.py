@@ -97,6 +97,21 @@ def test_a_short_chain_warns():
         posterior.run_emcee(log_prob, p0, steps=60, burn=10, seed=0)
 
 
+def test_autocorrelation_time_of_an_ar1_chain_and_of_a_parameter_that_never_moved():
+    """AR(1) with coefficient phi has tau = (1 + phi) / (1 - phi) = 3 at phi = 0.5; a parameter
+    no walker moved has no finite tau (inf), and no numpy warning escapes (warnings are errors
+    here)."""
+    rng = np.random.default_rng(3)
+    steps, walkers, phi = 20_000, 8, 0.5
+    x = np.zeros((steps, walkers))
+    e = rng.normal(size=(steps, walkers))
+    for i in range(1, steps):
+        x[i] = phi * x[i - 1] + e[i]
+    chain = np.stack([x, np.full_like(x, 2.5)], axis=2)
+    tau = posterior.autocorr_time(chain)
+    assert tau[0] == pytest.approx(3.0, rel=0.1) and tau[1] == np.inf
+
+
 def test_posterior_of_a_fitted_scene_covers_the_truth(tmp_path):
     from estimators import fit
 

@@ -1104,19 +1104,7 @@ def fit_map(
     )
     params[:m, 2:] = kept[:, 2:]  # the fitted RCS and floor, not _prepare's starts
     if problem.coherent:
-        params = _edge_restarts(
-            problem,
-            params,
-            real,
-            cfg,
-            beamwidth_deg(radar),
-            win_f,
-            win_b,
-            win_n,
-            wdata,
-            max_steps,
-            tol,
-        )
+        params = _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, max_steps, tol)
     vals, res, nsteps, weight, mismatch, _ = _refit(
         problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
     )
@@ -1328,13 +1316,14 @@ def _rcs_grid(problem, theta, held, log_floor, grid, offsets, win_f, win_b, win_
     return jax.vmap(one)(jnp.arange(theta.shape[0]))
 
 
-def _edge_restarts(problem, params, real, cfg, beam_deg, win_f, win_b, win_n, wdata, steps, tol):
+def _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, steps, tol):
     """Targets within a beamwidth of the sweep's ends solved again from the end itself; the
     lower chi-square in the target's window wins.
 
     With the leakage's cross term the misfit of a half-cut beam has a second minimum 7-9 deg
     inward, where the detectors' centroids put the start (measured on IF maps at 180 deg:
     172.8 deg from the detectors against 179.9 deg from the truth)."""
+    cfg, beam_deg = problem.radar.config, beamwidth_deg(problem.radar)
     lo = float(cfg.start_deg)
     hi = lo + float(cfg.fov_deg)
     ang = params[:, 1]

@@ -120,15 +120,10 @@ class Echoes(eqx.Module):
     rx_phase: Array
 
 
-def echoes(cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers, t: Float[Array, " n"]) -> Echoes:
-    """Echo of every scatterer at ramp-start times ``t`` (shape (n,)): arrays of shape (n, k).
-
-    The delay uses the slant range from the antenna phase centre (rotor arm and height included)
-    at time t, with the scatterer moved by its velocity, so Doppler across chirps follows from the
-    delay's change. ``rx_phase`` has shape (n, k, rx): receiver j sits ``j * spacing`` along the
-    array axis, perpendicular to boresight in the horizontal plane, so it sees the extra path
-    ``j * spacing * sin(az_off)``.
-    """
+def _paths(cfg: RadarConfig, scat: Scatterers, t: Float[Array, " n"]):
+    """Per time and scatterer: boresight, slant range, azimuth and elevation off boresight,
+    and the slant range's change since ``t[0]`` from small differences (float32 keeps the
+    carrier phase ``f0 x delay`` precise this way)."""
     phi = geometry.boresight(cfg, t)[:, None]
     pos = scat.pos[None, :, :] + t[:, None, None] * scat.vel[None, :, :]
     slant, az, el, _ = geometry.line_of_sight(cfg, pos, phi)
@@ -142,8 +137,28 @@ def echoes(cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers, t: Float[Arra
         axis=-1,
     )
     e = (t - t[0])[:, None, None] * scat.vel[None, :, :] - dant
+    dr = (2.0 * jnp.sum(d0 * e, axis=-1) + jnp.sum(e * e, axis=-1)) / (slant + slant[:1])
+    return phi, slant, az, el, dr
+
+
+def delay_change(cfg: RadarConfig, scat: Scatterers, t: Float[Array, " n"]) -> Float[Array, "n k"]:
+    """:func:`echoes`' ``ddelay_s`` alone (s): the round-trip delay's change since ``t[0]``,
+    without the beam and the amplitudes a caller that wants only the phase's turn would
+    trace and run for nothing."""
+    return 2.0 * _paths(cfg, scat, t)[4] / SPEED_OF_LIGHT
+
+
+def echoes(cfg: RadarConfig, beam: AbstractBeam, scat: Scatterers, t: Float[Array, " n"]) -> Echoes:
+    """Echo of every scatterer at ramp-start times ``t`` (shape (n,)): arrays of shape (n, k).
+
+    The delay uses the slant range from the antenna phase centre (rotor arm and height included)
+    at time t, with the scatterer moved by its velocity, so Doppler across chirps follows from the
+    delay's change. ``rx_phase`` has shape (n, k, rx): receiver j sits ``j * spacing`` along the
+    array axis, perpendicular to boresight in the horizontal plane, so it sees the extra path
+    ``j * spacing * sin(az_off)``.
+    """
+    phi, slant, az, el, dr = _paths(cfg, scat, t)
     r0 = slant[:1]
-    dr = (2.0 * jnp.sum(d0 * e, axis=-1) + jnp.sum(e * e, axis=-1)) / (slant + r0)
     sigma = rcs(scat, geometry.antenna_position(cfg, phi))
     power = received_power(cfg, beam, sigma, slant, az, el)
     # sqrt with a finite gradient where the beam or a dead target gives no power at all

@@ -360,6 +360,7 @@ def leakage_cross(
     window_name: str = "hann",
     frames: Array | None = None,
     bins: Array | None = None,
+    constants: MapConstants | None = None,
 ) -> Float[Array, "2 targets frames bins"]:
     """The cross term of each point target's echo with the leakage tone's side lobe: the
     power :func:`signal_power` leaves out when it adds the two in power.
@@ -376,9 +377,10 @@ def leakage_cross(
     Without a window (reference and magnitude modes) the side lobe at a faint target's bin is
     a tenth or more of its echo, and the term is a bump or a dip over the beam's peak that the
     power sum cannot follow; the Hann window of ``calibrated`` puts it 113 dB down.
+    ``constants``: :func:`map_constants` of the same radar, mode and window.
     """
     coef, rx, w, leak = _beat_parts(
-        radar, scatterers(radar.config, targets, 1), mode, window_name, frames, bins
+        radar, scatterers(radar.config, targets, 1), mode, window_name, frames, bins, constants
     )
     field = (coef * jnp.mean(rx, axis=-1))[..., None] * w
     c = 2.0 * field * jnp.conj(leak)  # (frames, k, bins)
@@ -409,7 +411,7 @@ def leakage_beat(
     return 2.0 * jnp.real(field * jnp.conj(leak))
 
 
-def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins):
+def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins, constants=None):
     """Per scatterer and frame: the echo's field coefficient at the middle chirp times the
     chirps' mean of the arm's phase turn (frames, k), the receivers' phases (frames, k, rx),
     the window's transform (frames, k, bins); and the leakage's field in the bins."""
@@ -418,11 +420,15 @@ def _beat_parts(radar: Radar, scat: Scatterers, mode, window_name, frames, bins)
     mid = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     half = 0.5 * (cfg.chirps - 1) * cfgmod.chirp_period(cfg)
     n_f = mid.shape[0]
-    ends = echomod.echoes(cfg, radar.beam, scat, jnp.concatenate([mid - half, mid + half]))
-    turn = cfg.f0_hz * (ends.ddelay_s[n_f:] - ends.ddelay_s[:n_f])  # cycles over the chirps
+    ddelay = echomod.delay_change(cfg, scat, jnp.concatenate([mid - half, mid + half]))
+    turn = cfg.f0_hz * (ddelay[n_f:] - ddelay[:n_f])  # cycles over the chirps
     d = turn / max(cfg.chirps - 1, 1)
     spin = jnp.sinc(cfg.chirps * d) / jnp.sinc(d)
-    return coef * spin, rx, w, leakage_field(radar, win, fft_bins)
+    if constants is None:
+        leak = leakage_field(radar, win, fft_bins)
+    else:
+        leak = constants.field[map_bins(cfg, mode, bins)[0]]
+    return coef * spin, rx, w, leak
 
 
 def _echo_fields(radar: Radar, scat: Scatterers, mode, window_name, frames, bins):
@@ -452,6 +458,35 @@ def map_leakage_power(
 def leakage_peak(radar: Radar) -> Array:
     """Largest |FFT| of the leakage tone over the bins: the authors' per-chirp maximum."""
     return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))
+
+
+class MapConstants(eqx.Module):
+    """What a map's model takes from the radar alone, on every bin of the mode's map.
+
+    A fit or a sampler evaluates the model thousands of times with the radar fixed; with these
+    computed once (:func:`map_constants`) its programs neither trace nor run the leakage's and
+    the floor's spectra at every call (they were 80% of :func:`map_from_power`'s operations).
+    """
+
+    noise: Float[Array, " bins"]  # noise_power_per_bin
+    leakage: Float[Array, " bins"]  # map_leakage_power
+    field: Complex[Array, " bins"]  # leakage_field
+    peak: Float[Array, ""]  # leakage_peak
+
+
+def map_constants(radar: Radar, mode: str = "reference", window_name: str = "hann") -> MapConstants:
+    """:class:`MapConstants` of ``radar`` for ``mode``'s map (its window, as the model's
+    functions take it); index them with the map's bin indices."""
+    if mode not in maps.MODES:
+        raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
+    win = window_name if mode == "calibrated" else "rect"
+    _, fft_bins = map_bins(radar.config, mode, None)
+    return MapConstants(
+        noise=noise_power_per_bin(radar, mode=mode, window_name=window_name),
+        leakage=map_leakage_power(radar, mode, window_name),
+        field=leakage_field(radar, win, fft_bins),
+        peak=leakage_peak(radar),
+    )
 
 
 def expected_map(
@@ -619,15 +654,21 @@ def map_from_power(
     window_name: str = "hann",
     floor_scale: Array | float = 1.0,
     bins: Array | None = None,
+    constants: MapConstants | None = None,
 ) -> ExpectedMap:
     """The expected map and its variance from the signal power of :func:`signal_power`
-    (leakage included) and the noise floor times ``floor_scale``."""
+    (leakage included) and the noise floor times ``floor_scale``. ``constants``:
+    :func:`map_constants` of the same radar, mode and window."""
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
     win = window_name if mode == "calibrated" else "rect"
     index, _ = map_bins(cfg, mode, bins)
-    sigma2 = floor_scale * noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
+    if constants is None:
+        noise = noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
+    else:
+        noise = constants.noise[index]
+    sigma2 = floor_scale * noise
     chirps = cfg.chirps
     if mode == "calibrated":
         norm = float(np.sum(maps.window(win, cfg.samples))) ** 2
@@ -637,7 +678,7 @@ def map_from_power(
     m1 = rice_mean(signal, sigma2)
     var = jnp.maximum(signal + sigma2 - m1 * m1, 0.0) / chirps
     if mode == "reference":
-        peak = leakage_peak(radar)
+        peak = leakage_peak(radar) if constants is None else constants.peak
         m1, var = m1 / peak, var / peak**2
     zero = index < maps.REFERENCE_ZERO
     return ExpectedMap(mean=jnp.where(zero, 0.0, m1), variance=jnp.where(zero, 0.0, var))

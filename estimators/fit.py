@@ -341,6 +341,8 @@ class _Problem(eqx.Module):
     # each target's echo and the leakage's side lobe added coherently, the phase profiled
     # (coherent_mean): maps without a window from the IF or a radar (leakage_coherent)
     coherent: bool = eqx.field(static=True, default=False)
+    # the radar's floor and leakage on the map's bins, computed once, not in every residual
+    constants: expected.MapConstants | None = None
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
@@ -359,9 +361,11 @@ class _Problem(eqx.Module):
             window_name=self.window_name,
             frames=frames,
             bins=bins,
-            leakage=leakage,
+            leakage=leakage and self.constants is None,
         )
         if leakage:
+            if self.constants is not None:
+                power = power + self.constants.leakage[bins][None, :]
             power = power + self.background[frames[:, None], bins[None, :]]
         return power
 
@@ -375,6 +379,7 @@ class _Problem(eqx.Module):
             window_name=self.window_name,
             floor_scale=jnp.exp(log_floor),
             bins=bins,
+            constants=self.constants,
         )
         return m.mean + self.background_offset[frames[:, None], bins[None, :]], m.variance / self.rx
 
@@ -404,6 +409,7 @@ class _Problem(eqx.Module):
             window_name=self.window_name,
             frames=frames,
             bins=bins,
+            constants=self.constants,
         )[:, 0]
         a = ((slope * weight)[None] * xy).reshape(2, -1)
         r = ((data - mean0) * weight).ravel()
@@ -549,6 +555,7 @@ def make_problem(
         background_var=jnp.asarray(background.variance, jnp.float32),
         background_offset=jnp.asarray(background.offset, jnp.float32),
         coherent=coherent,
+        constants=expected.map_constants(radar, mode, window_name),
     )
 
 
@@ -561,7 +568,7 @@ def _local_fits(
     problem, theta, log_floor, starts, idx, win_f, win_b, win_n, data, weight, max_steps, tol
 ):
     """Fit targets ``idx`` from each of their ``starts`` (len(idx), S, 4), each in its own
-    window with the others held at ``theta``: vmapped LM."""
+    window with the others held at ``theta``: LM on each (target, start) pair in turn."""
     solver = _solver(*tol)
 
     def one(t, start):
@@ -572,10 +579,12 @@ def _local_fits(
         r = problem.residuals(sol.value, args)
         return sol.value, jnp.sum(r * r), sol.result._value, sol.stats["num_steps"]
 
-    # one vmap over every (target, start) pair: vmapping the solver's while loop twice traced
-    # its body twice over, which cost more than the fits themselves
+    # a loop over the pairs, not a vmap: batching the solver's while loop re-traced its body
+    # until every carry was batched (about 10 s a program with the leakage cross term, 2.3 s
+    # as a loop), and each pair now stops at its own convergence, not at the slowest lane's
     n, s = starts.shape[:2]
-    out = jax.vmap(one)(jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]))
+    pairs = (jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]))
+    out = jax.lax.map(lambda a: one(*a), pairs)
     return jax.tree.map(lambda x: x.reshape(n, s, *x.shape[1:]), out)
 
 

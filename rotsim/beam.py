@@ -46,7 +46,7 @@ def _positive(name: str, value: Array, upper: float = math.inf) -> None:
         raise ConfigError(f"{name} = {v:g} is out of range: expected > 0 and <= {upper:g}")
 
 
-class GaussianBeam(eqx.Module):
+class GaussianBeam(AbstractBeam):
     """Gaussian in azimuth and elevation: ``exp(-4 ln2 (az/HPBW_az)^2 - 4 ln2 (el/HPBW_el)^2)``.
 
     ``hpbw_az_deg`` and ``hpbw_el_deg`` are one-way **power** half-power beam widths (deg).
@@ -65,7 +65,7 @@ class GaussianBeam(eqx.Module):
         return jnp.exp(-_FOUR_LN2 * (a * a + e * e))
 
 
-class CosineBeam(eqx.Module):
+class CosineBeam(AbstractBeam):
     """``cos(az)^q_az * cos(el)^q_el`` (one-way power), zero beyond +-90 deg."""
 
     q_az: Float[Array, ""] = eqx.field(converter=_scalar)
@@ -83,7 +83,7 @@ class CosineBeam(eqx.Module):
         return jnp.exp(self.q_az * jnp.log(ca + tiny) + self.q_el * jnp.log(ce + tiny))
 
 
-class TabulatedBeam(eqx.Module):
+class TabulatedBeam(AbstractBeam):
     """Measured cuts, one-way power in dB relative to peak, linearly interpolated in dB.
 
     The azimuth and elevation cuts multiply (a separable pattern); outside the tabulated span

@@ -582,7 +582,9 @@ def _write_point(folder: Path, key: str, df: pd.DataFrame) -> None:
 
 
 def _done(folder: Path) -> set[str]:
-    return {f.stem for f in folder.glob("*.parquet")}
+    # a run killed while writing leaves its temporary ``.<key>.<random>.parquet`` (atomic_path):
+    # never a point, and pathlib's glob matches dot files
+    return {f.stem for f in folder.glob("*.parquet") if not f.name.startswith(".")}
 
 
 def run(

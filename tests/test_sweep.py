@@ -300,8 +300,10 @@ def test_a_killed_worker_and_client_lose_only_the_points_in_flight(
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    done = {f.name: f.stat().st_mtime_ns for f in (target / "points").glob("*.parquet")}
-    print(f"{len(done)} of 48 points on disk when the run was killed")
+    files = list((target / "points").glob("*.parquet"))
+    # a worker killed while writing leaves its temporary file (a dot file), which is not a point
+    done = {f.name: f.stat().st_mtime_ns for f in files if not f.name.startswith(".")}
+    print(f"{len(done)} of 48 points on disk when killed, {len(files) - len(done)} partial")
     assert 2 <= len(done) < 48
     info = sweep.run(grid, target, progress=False)
     assert info["reused"] == len(done) and info["computed"] == 48 - len(done)
@@ -360,3 +362,13 @@ def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
         assert np.array_equal(drawn, ref.intensity.values) == flag
     with pytest.raises(sweep.GridError, match="radar.speckle = false needs the map domain"):
         sweep._setting(g.points(exact=True)[0])
+
+
+def test_a_partial_file_left_by_a_killed_write_is_not_a_point(tmp_path):
+    # atomic_path's temporary file ends in .parquet too, and pathlib's glob matches dot files:
+    # a run SIGKILLed mid-write leaves one, which must not count as a point done
+    folder = tmp_path / "points"
+    folder.mkdir()
+    pd.DataFrame({"x": [1.0]}).to_parquet(folder / "k1.parquet")
+    (folder / ".k2.a1b2c3.parquet").write_bytes(b"PAR1")
+    assert sweep._done(folder) == {"k1"}

@@ -331,6 +331,8 @@ class _Problem(eqx.Module):
     background: jax.Array
     background_var: jax.Array
     background_offset: jax.Array
+    # the radar's floor and leakage on the map's bins, computed once, not in every residual
+    constants: expected.MapConstants
     # the box of angle_box(): beyond it, outside its window (window_box) or above
     # RCS_BOX_DB a solve meets a wall. A target far outside, seen through the beam's
     # Gaussian tail or beyond the map's last bin with an enormous RCS, is a smooth ramp
@@ -341,8 +343,6 @@ class _Problem(eqx.Module):
     # each target's echo and the leakage's side lobe added coherently, the phase profiled
     # (coherent_mean): maps without a window from the IF or a radar (leakage_coherent)
     coherent: bool = eqx.field(static=True, default=False)
-    # the radar's floor and leakage on the map's bins, computed once, not in every residual
-    constants: expected.MapConstants | None = None
 
     def window_model(self, theta, log_floor, frames, bins, nb):
         """Model mean and variance of the receivers' mean map in one window, from the targets
@@ -361,11 +361,10 @@ class _Problem(eqx.Module):
             window_name=self.window_name,
             frames=frames,
             bins=bins,
-            leakage=leakage and self.constants is None,
+            leakage=False,
         )
         if leakage:
-            if self.constants is not None:
-                power = power + self.constants.leakage[bins][None, :]
+            power = power + self.constants.leakage[bins][None, :]
             power = power + self.background[frames[:, None], bins[None, :]]
         return power
 

@@ -26,6 +26,7 @@ signal power per pixel, added to the targets' (:func:`estimators.fit.site_backgr
 
 from __future__ import annotations
 
+import functools
 from functools import partial
 
 import equinox as eqx
@@ -189,11 +190,56 @@ def rice_mean(nu2: Array, sigma2: Array) -> Array:
     return _rice_mean(jnp.asarray(nu2, dtype=dtype), jnp.asarray(sigma2, dtype=dtype))
 
 
+# F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and its derivative F'(a) = i0e(a) + i1e(a) in float32 as
+# Chebyshev series in x = (a - c) / (a + c) on [-1, 1) of F / sqrt(1 + 8a/pi) and
+# F' sqrt(1 + pi a / 2), both 1 at a = 0 and tending to 1 as a grows: XLA's scaled Bessel
+# functions took 7x the time of the rest of the Rice mean. With c = 2 and degree 16 both are
+# within 5e-8 of scipy's float64 values for every a >= 0 (tested), under float32's rounding;
+# float64 keeps the Bessel functions
+RICE_SCALE = 2.0
+RICE_DEGREE = 16
+
+
+@functools.cache
+def rice_series() -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev coefficients of the two normalised series (see :data:`RICE_DEGREE`),
+    interpolated at Chebyshev points from scipy's ``i0e`` and ``i1e``."""
+    from scipy import special
+
+    def a_of(x):
+        return RICE_SCALE * (1.0 + x) / (1.0 - x)
+
+    def f(x):
+        a = a_of(x)
+        g = (1.0 + 2.0 * a) * special.i0e(a) + 2.0 * a * special.i1e(a)
+        return g / np.sqrt(1.0 + 8.0 * a / np.pi)
+
+    def df(x):
+        a = a_of(x)
+        return (special.i0e(a) + special.i1e(a)) * np.sqrt(1.0 + 0.5 * np.pi * a)
+
+    cheb = np.polynomial.chebyshev
+    return cheb.chebinterpolate(f, RICE_DEGREE), cheb.chebinterpolate(df, RICE_DEGREE)
+
+
+def _clenshaw(coefs: np.ndarray, x: Array) -> Array:
+    b1 = b2 = jnp.zeros_like(x)
+    for c in coefs[:0:-1]:
+        b1, b2 = 2.0 * x * b1 - b2 + float(c), b1
+    return x * b1 - b2 + float(coefs[0])
+
+
 def _rice_parts(nu2: Array, sigma2: Array) -> tuple[Array, Array, Array]:
     a = 0.5 * nu2 / sigma2
-    b0, b1 = i0e(a), i1e(a)
-    # F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and its derivative, which is i0e(a) + i1e(a)
-    return a, (1.0 + 2.0 * a) * b0 + 2.0 * a * b1, b0 + b1
+    if a.dtype == jnp.float64:
+        b0, b1 = i0e(a), i1e(a)
+        return a, (1.0 + 2.0 * a) * b0 + 2.0 * a * b1, b0 + b1
+    c_f, c_df = rice_series()
+    x = (a - RICE_SCALE) / (a + RICE_SCALE)
+    f = _clenshaw(c_f, x) * jnp.sqrt(1.0 + (8.0 / np.pi) * a)
+    u = 1.0 + (0.5 * np.pi) * a
+    df = _clenshaw(c_df, x) * jnp.sqrt(u) / u  # XLA's CPU rsqrt and 1/sqrt cost 3x the rest
+    return a, f, df
 
 
 @jax.custom_jvp
@@ -212,7 +258,7 @@ def _rice_mean_jvp(primals, tangents):
     root = jnp.sqrt(jnp.pi * sigma2)
     out = 0.5 * root * f
     d_nu2 = 0.25 * root * df / sigma2
-    d_sigma2 = 0.5 * (jnp.pi / root) * (0.5 * f - a * df)
+    d_sigma2 = 0.5 * (root / sigma2) * (0.5 * f - a * df)  # pi / root, without 1/sqrt
     return out, d_nu2 * dnu2 + d_sigma2 * dsigma2
 
 

@@ -101,17 +101,45 @@ def test_rect_tone_power_in_float32_keeps_the_kernels_precision():
     np.testing.assert_allclose(ours, ref, atol=1e-4 * cfg.samples**2)
 
 
-def test_rice_mean_derivatives_match_finite_differences(x64):
-    """The written-out JVP of the Rice mean in both arguments, from no signal to a strong one."""
-    for nu2, sigma2 in ((0.0, 2.0), (0.3, 2.0), (40.0, 2.0), (1e6, 3.0)):
-        g_nu2, g_sigma2 = jax.grad(expected.rice_mean, argnums=(0, 1))(nu2, sigma2)
-        h = 1e-4 * sigma2  # the mean is ~1e3 times its derivative here: a step over rounding
-        fd = (expected.rice_mean(nu2, sigma2 + h) - expected.rice_mean(nu2, sigma2 - h)) / (2 * h)
-        assert float(g_sigma2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
-        h = 1e-6 * max(1.0, nu2)
-        lo = max(nu2 - h, 0.0)  # one-sided at nu2 = 0
-        fd = (expected.rice_mean(nu2 + h, sigma2) - expected.rice_mean(lo, sigma2)) / (nu2 + h - lo)
-        assert float(g_nu2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
+def test_float32_rice_series_match_scipys_bessel_functions():
+    """The float32 Chebyshev series for F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and F'(a) against
+    scipy's float64 Bessel functions over every a >= 0: the series themselves (evaluated in
+    float64) within 5e-8 as expected.RICE_DEGREE says, the float32 evaluation within its
+    rounding; and the Rice mean's float32 JVP against its derivatives from scipy's values."""
+    from scipy import special
+
+    a = np.concatenate([np.linspace(0.0, 60.0, 60_001), np.geomspace(60.0, 1e12, 5_001)])
+    f = (1.0 + 2.0 * a) * special.i0e(a) + 2.0 * a * special.i1e(a)
+    df = special.i0e(a) + special.i1e(a)
+    c_f, c_df = expected.rice_series()
+    x = (a - expected.RICE_SCALE) / (a + expected.RICE_SCALE)
+    cheb = np.polynomial.chebyshev
+    series_f = cheb.chebval(x, c_f) * np.sqrt(1.0 + 8.0 * a / np.pi)
+    series_df = cheb.chebval(x, c_df) / np.sqrt(1.0 + 0.5 * np.pi * a)
+    assert np.max(np.abs(series_f / f - 1.0)) < 5e-8
+    assert np.max(np.abs(series_df / df - 1.0)) < 5e-8
+    nu2 = jnp.asarray(2.0 * a, jnp.float32)
+    a32, f32, df32 = expected._rice_parts(nu2, jnp.ones_like(nu2))
+    assert f32.dtype == df32.dtype == jnp.float32
+    a64 = np.asarray(a32, dtype=float)  # the float32 argument, so only the series' error is left
+    f_at = (1.0 + 2.0 * a64) * special.i0e(a64) + 2.0 * a64 * special.i1e(a64)
+    df_at = special.i0e(a64) + special.i1e(a64)
+    np.testing.assert_allclose(np.asarray(f32, dtype=float), f_at, rtol=4e-7)
+    np.testing.assert_allclose(np.asarray(df32, dtype=float), df_at, rtol=6e-7)
+    # the float32 JVP in both arguments against the derivatives written with scipy's values
+    for n2, sg2 in ((0.0, 2.0), (0.3, 2.0), (40.0, 2.0), (1e4, 3.0)):
+        arg = 0.5 * n2 / sg2
+        fa = (1.0 + 2.0 * arg) * special.i0e(arg) + 2.0 * arg * special.i1e(arg)
+        dfa = special.i0e(arg) + special.i1e(arg)
+        root = np.sqrt(np.pi * sg2)
+        want = (0.25 * root * dfa / sg2, 0.5 * (np.pi / root) * (0.5 * fa - arg * dfa))
+        # the sigma2 derivative is a difference of two terms: its error is their size's
+        scale = (want[0], 0.5 * (np.pi / root) * (0.5 * fa + arg * dfa))
+        primal = (jnp.float32(n2), jnp.float32(sg2))
+        for k, tangent in enumerate(((1.0, 0.0), (0.0, 1.0))):
+            _, got = jax.jvp(expected.rice_mean, primal, tuple(map(jnp.float32, tangent)))
+            assert got.dtype == jnp.float32
+            assert abs(float(got) - want[k]) < 1e-6 * scale[k], (n2, sg2, k, float(got))
 
 
 def test_rice_mean_against_rayleigh_and_monte_carlo():

@@ -163,6 +163,19 @@ def autocorr_time(chain: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(t), t, np.inf)
 
 
+def _refit(chain: np.ndarray, laplace: tuple[np.ndarray, np.ndarray]):
+    """The independence proposal re-fitted to a burn-in ``chain`` (steps, walkers, ndim):
+    its mean and covariance times :data:`LAPLACE_INFLATE` squared; ``laplace`` where that
+    covariance is not positive definite (a parameter no walker moved)."""
+    x = chain.reshape(-1, chain.shape[-1])
+    cov = np.atleast_2d(np.cov(x.T)) * LAPLACE_INFLATE**2
+    try:
+        np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return laplace
+    return x.mean(axis=0), cov
+
+
 def run_emcee(
     log_prob,
     p0: np.ndarray,
@@ -173,6 +186,7 @@ def run_emcee(
     min_steps: int | None = None,
     check_every: int = 250,
     laplace: tuple[np.ndarray, np.ndarray] | None = None,
+    adapt: bool = True,
 ) -> Chain:
     """Run emcee's ensemble sampler on a vectorised ``log_prob`` from walkers ``p0``.
 
@@ -182,7 +196,12 @@ def run_emcee(
     stopping steps depend only on the chain, so a seed still gives the same samples). Warns
     :class:`ChainTooShortWarning` when the kept chain is under 50 autocorrelation times.
     ``laplace = (mean, cov)`` adds :func:`laplace_move` proposals (weight
-    :data:`LAPLACE_WEIGHT`) to the differential-evolution moves.
+    :data:`LAPLACE_WEIGHT`) to the differential-evolution moves. With ``adapt`` (and
+    ``burn > 0``) those proposals are re-fitted to the second half of the burn-in: its mean
+    and covariance (times :data:`LAPLACE_INFLATE` squared) for the rest of the run, which
+    is a fixed proposal, so the kept chain stays exact. A fit's Gauss-Newton covariance can
+    be several times too narrow in one direction (a banana, a weak target): on Table 3's cases
+    a and dd the autocorrelation times of such groups fell from 12-58 to 5-15 steps.
     """
     p0 = np.asarray(p0, dtype=float)
     if p0.ndim != 2 or p0.shape[0] < 2 * p0.shape[1]:
@@ -196,29 +215,41 @@ def run_emcee(
             f"min_steps is {min_steps}, expected burn ({burn}) < min_steps <= steps ({steps})"
         )
     walkers, ndim = p0.shape
-    sampler = emcee.EnsembleSampler(
-        walkers,
-        ndim,
-        lambda p: np.asarray(log_prob(p), dtype=float),
-        vectorize=True,
-        moves=MOVES
-        if laplace is None
-        else [
-            (laplace_move(*laplace), LAPLACE_WEIGHT),
-            *[(m, w * (1 - LAPLACE_WEIGHT)) for m, w in MOVES],
-        ],
-    )
-    sampler.random_state = np.random.RandomState(seed).get_state()
 
+    def sampler(proposal, state):
+        out = emcee.EnsembleSampler(
+            walkers,
+            ndim,
+            lambda p: np.asarray(log_prob(p), dtype=float),
+            vectorize=True,
+            moves=MOVES
+            if proposal is None
+            else [
+                (laplace_move(*proposal), LAPLACE_WEIGHT),
+                *[(m, w * (1 - LAPLACE_WEIGHT)) for m, w in MOVES],
+            ],
+        )
+        out.random_state = state
+        return out
+
+    random = np.random.RandomState(seed).get_state()
+    start, discard = p0, burn
+    if laplace is not None and adapt and burn > 0:
+        first = sampler(laplace, random)
+        start = first.run_mcmc(p0, burn, progress=False)
+        laplace = _refit(np.asarray(first.get_chain(discard=burn // 2)), laplace)
+        random = first.random_state  # the burn-in's generator goes on: one stream per seed
+        discard = 0
+    run = sampler(laplace, random)
     done = min_steps if min_steps is not None else steps
-    state = sampler.run_mcmc(p0, done, progress=False)
-    chain = np.asarray(sampler.get_chain(discard=burn))  # (done - burn, walkers, ndim)
+    state = run.run_mcmc(start, done - (burn - discard), progress=False)
+    chain = np.asarray(run.get_chain(discard=discard))  # (done - burn, walkers, ndim)
     tau = autocorr_time(chain)
     while done < steps and chain.shape[0] < 50 * np.max(tau):
         more = min(check_every, steps - done)
-        state = sampler.run_mcmc(state, more, progress=False)
+        state = run.run_mcmc(state, more, progress=False)
         done += more
-        chain = np.asarray(sampler.get_chain(discard=burn))
+        chain = np.asarray(run.get_chain(discard=discard))
         tau = autocorr_time(chain)
     kept = done - burn
     short = bool(kept < 50 * np.max(tau))
@@ -238,7 +269,7 @@ def run_emcee(
     return Chain(
         samples=chain.reshape(-1, ndim),
         tau=tau,
-        acceptance=float(np.mean(sampler.acceptance_fraction)),
+        acceptance=float(np.mean(run.acceptance_fraction)),
         ess=float(walkers * kept / np.max(tau)),
         short=short,
     )

@@ -87,6 +87,31 @@ def test_laplace_proposals_keep_the_chain_exact_even_when_the_approximation_is_o
     assert np.max(good.tau) < 0.5 * np.max(plain.tau), (good.tau, plain.tau)
 
 
+def test_proposals_refitted_to_the_burn_in_mend_a_too_narrow_laplace_covariance():
+    """A 'Laplace' covariance ten times too narrow along one direction (as a fit's can be on a
+    weak target): re-fitted to the burn-in the independence proposals mix several times faster
+    than the fixed ones, and the chain still gives the analytic posterior."""
+    log_prob, mean, cov, rng = _linear_gaussian(13)
+    p0 = mean + 0.01 * rng.normal(size=(16, 3))
+    vals, vecs = np.linalg.eigh(cov)
+    narrow = vecs @ np.diag(vals * np.array([1.0, 1.0, 0.01])) @ vecs.T
+    laplace = (mean, 1.5**2 * narrow)
+    kw = dict(steps=3000, burn=300, seed=9, laplace=laplace)
+    fixed = posterior.run_emcee(log_prob, p0, adapt=False, **kw)
+    refit = posterior.run_emcee(log_prob, p0, **kw)
+    # measured: tau 25 -> 4 steps, acceptance 0.26 -> 0.48 (the DE moves' share is the same)
+    assert np.max(refit.tau) < np.max(fixed.tau) / 3, (refit.tau, fixed.tau)
+    assert refit.acceptance > fixed.acceptance, (refit.acceptance, fixed.acceptance)
+    se = np.sqrt(np.diag(cov) / refit.ess)
+    np.testing.assert_array_less(np.abs(refit.samples.mean(axis=0) - mean) / se, 4.0)
+    np.testing.assert_allclose(
+        np.cov(refit.samples.T), cov, rtol=0.15, atol=0.15 * np.diag(cov).max()
+    )
+    # the same seed gives the same bits
+    again = posterior.run_emcee(log_prob, p0, **kw)
+    np.testing.assert_array_equal(again.samples, refit.samples)
+
+
 def test_a_short_chain_warns():
     @jax.jit
     def log_prob(p):

@@ -121,7 +121,7 @@ class Chain:
 
     samples: np.ndarray  # (draws, ndim)
     tau: np.ndarray  # (ndim,) integrated autocorrelation time, steps
-    acceptance: float
+    acceptance: float  # mean over walkers; of the kept steps alone when the proposal adapted
     ess: float  # effective samples of the slowest parameter
     short: bool
 

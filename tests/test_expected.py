@@ -101,6 +101,19 @@ def test_rect_tone_power_in_float32_keeps_the_kernels_precision():
     np.testing.assert_allclose(ours, ref, atol=1e-4 * cfg.samples**2)
 
 
+def test_rice_mean_derivatives_match_finite_differences(x64):
+    """The written-out JVP of the Rice mean in both arguments, from no signal to a strong one."""
+    for nu2, sigma2 in ((0.0, 2.0), (0.3, 2.0), (40.0, 2.0), (1e6, 3.0)):
+        g_nu2, g_sigma2 = jax.grad(expected.rice_mean, argnums=(0, 1))(nu2, sigma2)
+        h = 1e-4 * sigma2  # the mean is ~1e3 times its derivative here: a step over rounding
+        fd = (expected.rice_mean(nu2, sigma2 + h) - expected.rice_mean(nu2, sigma2 - h)) / (2 * h)
+        assert float(g_sigma2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
+        h = 1e-6 * max(1.0, nu2)
+        lo = max(nu2 - h, 0.0)  # one-sided at nu2 = 0
+        fd = (expected.rice_mean(nu2 + h, sigma2) - expected.rice_mean(lo, sigma2)) / (nu2 + h - lo)
+        assert float(g_nu2) == pytest.approx(float(fd), rel=1e-5), (nu2, sigma2)
+
+
 def test_float32_rice_series_match_scipys_bessel_functions():
     """The float32 Chebyshev series for F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and F'(a) against
     scipy's float64 Bessel functions over every a >= 0: the series themselves (evaluated in

@@ -200,6 +200,13 @@ RICE_SCALE = 2.0
 RICE_DEGREE = 16
 
 
+def _bessel_parts(a, i0e_, i1e_):
+    """``F(a)`` and ``F'(a)`` from the scaled Bessel functions ``i0e_``, ``i1e_`` (XLA's or
+    scipy's)."""
+    b0, b1 = i0e_(a), i1e_(a)
+    return (1.0 + 2.0 * a) * b0 + 2.0 * a * b1, b0 + b1
+
+
 @functools.cache
 def rice_series() -> tuple[np.ndarray, np.ndarray]:
     """Chebyshev coefficients of the two normalised series (see :data:`RICE_DEGREE`),
@@ -211,12 +218,11 @@ def rice_series() -> tuple[np.ndarray, np.ndarray]:
 
     def f(x):
         a = a_of(x)
-        g = (1.0 + 2.0 * a) * special.i0e(a) + 2.0 * a * special.i1e(a)
-        return g / np.sqrt(1.0 + 8.0 * a / np.pi)
+        return _bessel_parts(a, special.i0e, special.i1e)[0] / np.sqrt(1.0 + 8.0 * a / np.pi)
 
     def df(x):
         a = a_of(x)
-        return (special.i0e(a) + special.i1e(a)) * np.sqrt(1.0 + 0.5 * np.pi * a)
+        return _bessel_parts(a, special.i0e, special.i1e)[1] * np.sqrt(1.0 + 0.5 * np.pi * a)
 
     cheb = np.polynomial.chebyshev
     return cheb.chebinterpolate(f, RICE_DEGREE), cheb.chebinterpolate(df, RICE_DEGREE)
@@ -232,8 +238,7 @@ def _clenshaw(coefs: np.ndarray, x: Array) -> Array:
 def _rice_parts(nu2: Array, sigma2: Array) -> tuple[Array, Array, Array]:
     a = 0.5 * nu2 / sigma2
     if a.dtype == jnp.float64:
-        b0, b1 = i0e(a), i1e(a)
-        return a, (1.0 + 2.0 * a) * b0 + 2.0 * a * b1, b0 + b1
+        return a, *_bessel_parts(a, i0e, i1e)
     c_f, c_df = rice_series()
     x = (a - RICE_SCALE) / (a + RICE_SCALE)
     f = _clenshaw(c_f, x) * jnp.sqrt(1.0 + (8.0 / np.pi) * a)

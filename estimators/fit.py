@@ -564,26 +564,39 @@ def _solver(rtol: float, atol: float) -> optx.LevenbergMarquardt:
 
 @eqx.filter_jit
 def _local_fits(
-    problem, theta, log_floor, starts, idx, win_f, win_b, win_n, data, weight, max_steps, tol
+    problem, theta, log_floor, starts, live, idx, win_f, win_b, win_n, data, weight, max_steps, tol
 ):
     """Fit targets ``idx`` from each of their ``starts`` (len(idx), S, 4), each in its own
-    window with the others held at ``theta``: LM on each (target, start) pair in turn."""
+    window with the others held at ``theta``: LM on each (target, start) pair in turn. Pairs
+    not ``live`` (len(idx), S) are not solved: they return their start, an infinite
+    chi-square, result 0 and no steps."""
     solver = _solver(*tol)
 
-    def one(t, start):
+    def solve(t, start):
         args = (theta, t, win_f[t], win_b[t], win_n[t], data[t], weight[t])
         sol = optx.least_squares(
             problem.residuals, solver, start, args=args, max_steps=max_steps, throw=False
         )
         r = problem.residuals(sol.value, args)
-        return sol.value, jnp.sum(r * r), sol.result._value, sol.stats["num_steps"]
+        steps = sol.stats["num_steps"]
+        return (
+            sol.value,
+            jnp.sum(r * r),
+            sol.result._value.astype(jnp.int32),
+            steps.astype(jnp.int32),
+        )
+
+    def skip(t, start):
+        zero = jnp.zeros((), jnp.int32)
+        return start, jnp.asarray(jnp.inf, start.dtype), zero, zero
 
     # a loop over the pairs, not a vmap: batching the solver's while loop re-traced its body
     # until every carry was batched (about 10 s a program with the leakage cross term, 2.3 s
-    # as a loop), and each pair now stops at its own convergence, not at the slowest lane's
+    # as a loop), and each pair now stops at its own convergence, not at the slowest lane's.
+    # The loop's cond skips the padding (a round's repeats, dead slots), which a vmap solved
     n, s = starts.shape[:2]
-    pairs = (jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]))
-    out = jax.lax.map(lambda a: one(*a), pairs)
+    pairs = (jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]), live.reshape(n * s))
+    out = jax.lax.map(lambda a: jax.lax.cond(a[2], solve, skip, a[0], a[1]), pairs)
     return jax.tree.map(lambda x: x.reshape(n, s, *x.shape[1:]), out)
 
 
@@ -1050,14 +1063,15 @@ def fit_map(
         weight = _all_weights(
             problem, jnp.asarray(held), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
         )
-        # padded with repeats to every slot: one compiled shape for all rounds (compiling the
-        # solver again for each round's count cost more than the repeated solves)
+        # padded with repeats to every slot, not solved: one compiled shape for all rounds
+        # (compiling the solver again for each round's count cost more than a skipped slot)
         idx = np.resize(members, size)
         vals, chi2, _, _ = _local_fits(
             problem,
             jnp.asarray(held),
             jnp.asarray(log_floor),
             jnp.asarray(st[idx]),
+            jnp.asarray(np.repeat((np.arange(size) < members.size)[:, None], starts, axis=1)),
             jnp.asarray(idx),
             win_f,
             win_b,
@@ -1342,7 +1356,17 @@ def _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, steps, tol
     alt[:, 1] = np.where(edge, np.where(ang - lo < hi - ang, lo, hi), ang)
     both = np.stack([params, alt], axis=1)
     vals, _, _, _, _, chi2 = _refit(
-        problem, params, win_f, win_b, win_n, wdata, real, steps, tol, starts=both
+        problem,
+        params,
+        win_f,
+        win_b,
+        win_n,
+        wdata,
+        real,
+        steps,
+        tol,
+        starts=both,
+        live=np.stack([real, edge], axis=1),
     )
     pick = np.argmin(np.asarray(chi2), axis=1)
     out = params.copy()
@@ -1350,18 +1374,24 @@ def _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, steps, tol
     return out
 
 
-def _refit(problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol, starts=None):
+def _refit(
+    problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol, starts=None, live=None
+):
     """Mismatch variance by moments and weights at ``params`` (targets, 4), then one solve of
-    every target from there (or from each of ``starts``, (targets, S, 4)): values, result
-    codes, steps, the weights, the mismatch and each solve's chi-square."""
+    every real target from there (or from each of ``starts``, (targets, S, 4), those ``live``
+    (targets, S)): values, result codes, steps, the weights, the mismatch and each solve's
+    chi-square (infinite for a start not solved)."""
     th, lf = jnp.asarray(params[:, :3]), jnp.asarray(params[:, 3])
     mismatch = _mismatch(problem, th, lf, win_f, win_b, win_n, wdata, real)
     weight = _all_weights(problem, th, lf, win_f, win_b, win_n, mismatch)
+    starts = params[:, None, :] if starts is None else starts
+    live = np.repeat(real[:, None], starts.shape[1], axis=1) if live is None else live
     vals, chi2, res, steps = _local_fits(
         problem,
         th,
         lf,
-        jnp.asarray(params[:, None, :] if starts is None else starts),
+        jnp.asarray(starts),
+        jnp.asarray(live),
         jnp.arange(params.shape[0]),
         win_f,
         win_b,

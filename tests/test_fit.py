@@ -458,3 +458,54 @@ def test_coherent_edge_targets_are_restarted_from_the_sweeps_end():
             err = np.min(np.abs(got["angle_deg"].to_numpy() - want))
             assert err < 1.0, (seed, want, got[["range_m", "angle_deg"]])
         assert got["fit_ok"].all(), got
+
+
+def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
+    """A round's padding and the dead slots are not solved: they return their start, an
+    infinite chi-square and no steps, and the live pairs are those of an all-live call."""
+    radar = Radar(config=CFG)
+    ds, _ = model_map(seed=5)
+    values, n_rx = fit.map_data(ds)
+    problem = fit.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
+    pr, pa = expected.physical_axes(CFG, "reference")
+    b0 = np.interp(TRUTH[:, 0], pr, np.arange(pr.size))
+    f0 = np.interp(TRUTH[:, 1], pa, np.arange(pa.size))
+    theta, log_floor, _, win_f, win_b, win_n, wdata, real = fit._prepare(
+        problem, values, TRUTH.copy(), f0, b0, 10, 4, 0.8, 20.0, "reference"
+    )
+    theta[real, 2] = TRUTH[:, 2]
+    start = np.concatenate([theta, log_floor[:, None]], axis=1)
+    starts = np.stack([start, start + [0.05, 1.0, 1.0, 0.0]], axis=1)
+    weight = fit._all_weights(
+        problem, jnp.asarray(theta), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
+    )
+
+    def run(live):
+        out = fit._local_fits(
+            problem,
+            jnp.asarray(theta),
+            jnp.asarray(log_floor),
+            jnp.asarray(starts),
+            jnp.asarray(live),
+            jnp.arange(theta.shape[0]),
+            win_f,
+            win_b,
+            win_n,
+            wdata,
+            weight,
+            16,
+            (1e-4, 1e-6),
+        )
+        return [np.asarray(x) for x in out]
+
+    everything = run(np.ones(starts.shape[:2], dtype=bool))
+    live = np.zeros(starts.shape[:2], dtype=bool)
+    live[[0, 2], 0] = live[1, 1] = True
+    some = run(live)
+    for a, b in zip(everything, some, strict=True):
+        np.testing.assert_array_equal(a[live], b[live])
+    vals, chi2, result, steps = some
+    np.testing.assert_array_equal(vals[~live], np.asarray(jnp.asarray(starts))[~live])
+    assert np.all(np.isinf(chi2[~live])) and np.all(np.isfinite(chi2[live]))
+    assert np.all(result[~live] == 0) and np.all(steps[~live] == 0)
+    assert np.all(steps[live] > 0)

@@ -153,6 +153,7 @@ PARAMS = 4  # range, angle, rcs, log floor
 LEAKAGE = expected.LEAKAGE  # how an echo and the leakage's side lobe add (fit_map)
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
 NEIGHBOURS = 8  # targets summed in each window's model: its own and the 7 nearest
+PAIR_SLOTS = 48  # (target, start) pairs per compiled solver call: 16 targets x 3 starts
 RCS_BOX_DB = (-80.0, 80.0)  # the RCS a fit may reach, and the posterior's prior
 WALL = 100.0  # residual per degree (dB) a solve goes beyond its box: a wall for LM
 
@@ -562,31 +563,68 @@ def _solver(rtol: float, atol: float) -> optx.LevenbergMarquardt:
     return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
 
-@eqx.filter_jit
 def _local_fits(
-    problem, theta, log_floor, starts, live, idx, win_f, win_b, win_n, data, weight, max_steps, tol
+    problem, theta, starts, live, idx, win_f, win_b, win_n, data, weight, max_steps, tol
 ):
     """Fit targets ``idx`` from each of their ``starts`` (len(idx), S, 4), each in its own
     window with the others held at ``theta``: LM on each (target, start) pair in turn. Pairs
     not ``live`` (len(idx), S) are not solved: they return their start, an infinite
-    chi-square, result 0 and no steps."""
-    solver = _solver(*tol)
+    chi-square, result 0 and no steps. Returns numpy arrays of shape (len(idx), S, ...).
 
-    def solve(t, start):
-        args = (theta, t, win_f[t], win_b[t], win_n[t], data[t], weight[t])
+    Each pair's window, data, weights and its neighbours' rows of ``theta`` (padded with
+    dead targets to :data:`NEIGHBOURS`) are gathered here, and the pairs padded to
+    :data:`PAIR_SLOTS`: one compiled solver for every bucket and start count (it had been 7-9
+    programs of about 15 s each with the leakage cross term, per process)."""
+    n, s = starts.shape[:2]
+    t = np.repeat(np.asarray(idx), s)
+    pairs = t.size
+    slots = max(PAIR_SLOTS, 1 << math.ceil(math.log2(max(pairs, 1))))
+    take = np.concatenate([t, np.full(slots - pairs, t[0])])
+    nb = np.asarray(win_n)[take]
+    size = theta.shape[0]
+    nb = np.pad(nb, ((0, 0), (0, NEIGHBOURS - nb.shape[1])), constant_values=size)
+    rows = np.concatenate([np.asarray(theta), _pad(np.zeros((0, 3)), 1)])[nb]
+    flat = np.asarray(starts).reshape(pairs, starts.shape[2])
+    flat = np.concatenate([flat, np.repeat(flat[:1], slots - pairs, axis=0)])
+    mask = np.concatenate([np.asarray(live).reshape(pairs), np.zeros(slots - pairs, bool)])
+    out = _pair_fits(
+        problem,
+        jnp.asarray(mask),
+        jnp.asarray(rows, dtype=jnp.asarray(theta).dtype),
+        jnp.asarray(flat, dtype=jnp.asarray(theta).dtype),
+        jnp.asarray(np.asarray(win_f)[take]),
+        jnp.asarray(np.asarray(win_b)[take]),
+        jnp.asarray(np.asarray(data)[take]),
+        jnp.asarray(np.asarray(weight)[take]),
+        max_steps,
+        tol,
+    )
+    return tuple(np.asarray(x)[:pairs].reshape(n, s, *x.shape[1:]) for x in out)
+
+
+@eqx.filter_jit
+def _pair_fits(problem, live, rows, starts, win_f, win_b, data, weight, max_steps, tol):
+    """LM on each (window, start) pair that is ``live``: ``rows`` (pairs, NEIGHBOURS, 3) the
+    window's targets, its own first."""
+    solver = _solver(*tol)
+    nb = jnp.arange(rows.shape[1])
+
+    def solve(x):
+        th, start, f, b, d, w = x
+        args = (th, 0, f, b, nb, d, w)
         sol = optx.least_squares(
             problem.residuals, solver, start, args=args, max_steps=max_steps, throw=False
         )
         r = problem.residuals(sol.value, args)
-        steps = sol.stats["num_steps"]
         return (
             sol.value,
             jnp.sum(r * r),
             sol.result._value.astype(jnp.int32),
-            steps.astype(jnp.int32),
+            sol.stats["num_steps"].astype(jnp.int32),
         )
 
-    def skip(t, start):
+    def skip(x):
+        start = x[1]
         zero = jnp.zeros((), jnp.int32)
         return start, jnp.asarray(jnp.inf, start.dtype), zero, zero
 
@@ -594,10 +632,10 @@ def _local_fits(
     # until every carry was batched (about 10 s a program with the leakage cross term, 2.3 s
     # as a loop), and each pair now stops at its own convergence, not at the slowest lane's.
     # The loop's cond skips the padding (a round's repeats, dead slots), which a vmap solved
-    n, s = starts.shape[:2]
-    pairs = (jnp.repeat(idx, s), starts.reshape(n * s, starts.shape[2]), live.reshape(n * s))
-    out = jax.lax.map(lambda a: jax.lax.cond(a[2], solve, skip, a[0], a[1]), pairs)
-    return jax.tree.map(lambda x: x.reshape(n, s, *x.shape[1:]), out)
+    return jax.lax.map(
+        lambda a: jax.lax.cond(a[0], solve, skip, a[1:]),
+        (live, rows, starts, win_f, win_b, data, weight),
+    )
 
 
 @eqx.filter_jit
@@ -1063,16 +1101,12 @@ def fit_map(
         weight = _all_weights(
             problem, jnp.asarray(held), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
         )
-        # padded with repeats to every slot, not solved: one compiled shape for all rounds
-        # (compiling the solver again for each round's count cost more than a skipped slot)
-        idx = np.resize(members, size)
         vals, chi2, _, _ = _local_fits(
             problem,
-            jnp.asarray(held),
-            jnp.asarray(log_floor),
-            jnp.asarray(st[idx]),
-            jnp.asarray(np.repeat((np.arange(size) < members.size)[:, None], starts, axis=1)),
-            jnp.asarray(idx),
+            held,
+            st[members],
+            np.ones((members.size, starts), dtype=bool),
+            members,
             win_f,
             win_b,
             win_n,
@@ -1081,8 +1115,7 @@ def fit_map(
             max(8, max_steps // 2),
             tol,
         )
-        pick = np.argmin(np.asarray(chi2), axis=1)
-        sol = np.array(vals)[np.arange(idx.size), pick][: members.size]
+        sol = vals[np.arange(members.size), np.argmin(chi2, axis=1)]
         best[members] = sol
         held[members] = sol[:, :3]
 
@@ -1389,10 +1422,9 @@ def _refit(
     vals, chi2, res, steps = _local_fits(
         problem,
         th,
-        lf,
-        jnp.asarray(starts),
-        jnp.asarray(live),
-        jnp.arange(params.shape[0]),
+        starts,
+        live,
+        np.arange(params.shape[0]),
         win_f,
         win_b,
         win_n,

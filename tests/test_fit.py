@@ -484,10 +484,9 @@ def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
         out = fit._local_fits(
             problem,
             jnp.asarray(theta),
-            jnp.asarray(log_floor),
-            jnp.asarray(starts),
-            jnp.asarray(live),
-            jnp.arange(theta.shape[0]),
+            starts,
+            live,
+            np.arange(theta.shape[0]),
             win_f,
             win_b,
             win_n,
@@ -496,7 +495,7 @@ def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
             16,
             (1e-4, 1e-6),
         )
-        return [np.asarray(x) for x in out]
+        return list(out)
 
     everything = run(np.ones(starts.shape[:2], dtype=bool))
     live = np.zeros(starts.shape[:2], dtype=bool)

@@ -153,9 +153,6 @@ PARAMS = 4  # range, angle, rcs, log floor
 LEAKAGE = expected.LEAKAGE  # how an echo and the leakage's side lobe add (fit_map)
 GRID_BINS = 2  # the start grid spans +-2 range bins in steps of 1/8 bin
 NEIGHBOURS = 8  # targets summed in each window's model: its own and the 7 nearest
-# target slots at least: every per-window program is compiled once per slot count, 4.5-9 s
-# each with the cross term, and the scenes of 1-4 targets would be a third count
-MIN_SLOTS = 8
 PAIR_SLOTS = 48  # (target, start) pairs per compiled solver call: 16 targets x 3 starts
 RCS_BOX_DB = (-80.0, 80.0)  # the RCS a fit may reach, and the posterior's prior
 WALL = 100.0  # residual per degree (dB) a solve goes beyond its box: a wall for LM
@@ -854,8 +851,7 @@ class FitSolution:
 
 
 def _bucket(n: int) -> int:
-    """Slots for ``n`` targets: a power of two, at least :data:`MIN_SLOTS`."""
-    return max(MIN_SLOTS, 1 << max(0, math.ceil(math.log2(max(n, 1)))))
+    return max(4, 1 << max(0, math.ceil(math.log2(max(n, 1)))))
 
 
 def _pad(theta: np.ndarray, n: int) -> np.ndarray:

@@ -583,7 +583,8 @@ def _local_fits(
     nb = np.asarray(win_n)[take]
     size = theta.shape[0]
     nb = np.pad(nb, ((0, 0), (0, NEIGHBOURS - nb.shape[1])), constant_values=size)
-    rows = np.concatenate([np.asarray(theta), _pad(np.zeros((0, 3)), 1)])[nb]
+    dead = _pad(np.zeros((0, 3)), 1)  # one row without power, the neighbours' padding
+    rows = np.concatenate([np.asarray(theta), dead])[nb]
     flat = np.asarray(starts).reshape(pairs, starts.shape[2])
     flat = np.concatenate([flat, np.repeat(flat[:1], slots - pairs, axis=0)])
     mask = np.concatenate([np.asarray(live).reshape(pairs), np.zeros(slots - pairs, bool)])
@@ -631,7 +632,8 @@ def _pair_fits(problem, live, rows, starts, win_f, win_b, data, weight, max_step
     # a loop over the pairs, not a vmap: batching the solver's while loop re-traced its body
     # until every carry was batched (about 10 s a program with the leakage cross term, 2.3 s
     # as a loop), and each pair now stops at its own convergence, not at the slowest lane's.
-    # The loop's cond skips the padding (a round's repeats, dead slots), which a vmap solved
+    # The loop's cond skips what is not live (the pad to PAIR_SLOTS, dead targets, second
+    # starts of targets not at an edge): they had been solved in turn since the loop came in
     return jax.lax.map(
         lambda a: jax.lax.cond(a[0], solve, skip, a[1:]),
         (live, rows, starts, win_f, win_b, data, weight),

@@ -588,11 +588,12 @@ def _local_fits(
     flat = np.asarray(starts).reshape(pairs, starts.shape[2])
     flat = np.concatenate([flat, np.repeat(flat[:1], slots - pairs, axis=0)])
     mask = np.concatenate([np.asarray(live).reshape(pairs), np.zeros(slots - pairs, bool)])
+    dtype = jnp.asarray(theta).dtype  # the run's float (float32 unless x64)
     out = _pair_fits(
         problem,
         jnp.asarray(mask),
-        jnp.asarray(rows, dtype=jnp.asarray(theta).dtype),
-        jnp.asarray(flat, dtype=jnp.asarray(theta).dtype),
+        jnp.asarray(rows, dtype=dtype),
+        jnp.asarray(flat, dtype=dtype),
         jnp.asarray(np.asarray(win_f)[take]),
         jnp.asarray(np.asarray(win_b)[take]),
         jnp.asarray(np.asarray(data)[take]),
@@ -1403,9 +1404,9 @@ def _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, steps, tol
         starts=both,
         live=np.stack([real, edge], axis=1),
     )
-    pick = np.argmin(np.asarray(chi2), axis=1)
+    pick = np.argmin(chi2, axis=1)
     out = params.copy()
-    out[edge] = np.array(vals)[np.arange(params.shape[0]), pick][edge]
+    out[edge] = vals[np.arange(params.shape[0]), pick][edge]
     return out
 
 

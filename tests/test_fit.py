@@ -461,8 +461,9 @@ def test_coherent_edge_targets_are_restarted_from_the_sweeps_end():
 
 
 def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
-    """A round's padding and the dead slots are not solved: they return their start, an
-    infinite chi-square and no steps, and the live pairs are those of an all-live call."""
+    """Pairs not live (the pad to PAIR_SLOTS, dead slots, second starts of targets not at an
+    edge) are not solved: they return their start, an infinite chi-square and no steps, and
+    the live pairs are those of an all-live call."""
     radar = Radar(config=CFG)
     ds, _ = model_map(seed=5)
     values, n_rx = fit.map_data(ds)

@@ -3,6 +3,7 @@
     rotsim table3 --out DIR [--method morph|cfar|fit|posterior] [--input figure|map]
                   [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
                   [--glint LATERAL DEPTH] [--leakage power|coherent]
+                  [--match nominal|measurable]
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
@@ -25,6 +26,13 @@ the 90% intervals then hold the glint of such bodies (:mod:`rotsim.glint`). Tabl
 averaged over heading, has 0.034 and 0.035 m (:func:`rotsim.glint.body_spread`).
 ``--leakage coherent`` (fit and posterior): each echo and the leakage tone's side lobe added in
 amplitude at the phase that fits best (:func:`estimators.fit.fit_map`'s ``leakage``).
+
+``--match measurable`` pairs the estimates with each body's measurable range and azimuth
+(:func:`rotsim.echoes.measurable`) instead of Table 2's positions; the goals scored against the
+measurable truth (``table3_measurable.csv``, the intervals' coverage) need it, as pairing by the
+car's footprint centre prefers a far scatterer to the face that dominates its return.
+``detections.csv`` holds every estimate with the target it is paired with (empty: a false
+alarm), so the table can be scored again without estimating again.
 
 Table 2 is followed by default (113 targets). ``--text-car`` adds the car of Section 3's text to
 case a (0 deg, 19 m), which Table 2 lacks; with it the paper's "18 zero-angle targets" holds.
@@ -78,6 +86,10 @@ GATE_M, GATE_DEG = 3.0, 20.0
 # the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
 DETECT_Z = 5.0
 METHODS = ("morph", "cfar", "matched", "fit", "posterior")
+# which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
+# the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
+# a car's dominant face lies up to 2.2 m before its footprint centre)
+MATCH = ("nominal", "measurable")
 ESTIMATE_TAG = (
     0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
 )
@@ -177,8 +189,10 @@ def score_case(
     background: bool = False,
     glint: Spread | None = None,
     leakage: str = "power",
-) -> tuple[list[dict], dict]:
-    """Simulate, estimate and match one case: its targets.csv rows and its cases.csv row.
+    match: str = "nominal",
+) -> tuple[list[dict], dict, pd.DataFrame]:
+    """Simulate, estimate and match one case: its targets.csv rows, its cases.csv row and its
+    detections (detections.csv: every estimate, with the target it is paired with).
 
     A top-level function of plain arguments, so worker processes can run it.
     """
@@ -206,10 +220,14 @@ def score_case(
         float(crb.detection_probability(d, z=DETECT_Z, swerling=b.swerling))
         for d, b in zip(deflection, bodies, strict=True)
     ]
-    truth_xy = np.stack([t.range_m, t.angle_deg], axis=1)
+    truth_xy = truth_positions(t, match)
     est_xy = det[["range_m", "angle_deg"]].to_numpy(dtype=float).reshape(-1, 2)
     pairs, miss, false = metrics.match(truth_xy, est_xy, gate_m=GATE_M, gate_deg=GATE_DEG)
     est_of = dict(pairs)
+    paired = {int(j): t.names[int(i)] for i, j in pairs}
+    detections = det.reset_index(drop=True)
+    detections.insert(0, "case", case)
+    detections.insert(1, "target", [paired.get(j, "") for j in range(len(detections))])
     rows = []
     for i in range(len(t.names)):
         j = est_of.get(i)
@@ -241,7 +259,19 @@ def score_case(
         "false_alarms": len(false),
         "gospa": metrics.gospa(truth_xy, est_xy)["total"],
     }
-    return rows, summary
+    return rows, summary, detections
+
+
+def truth_positions(t, match: str) -> np.ndarray:
+    """The (range, angle) that estimates are paired with: ``nominal`` (Table 2's) or
+    ``measurable`` (:func:`rotsim.echoes.measurable`). Scored against the measurable truth, an
+    estimate must be chosen by it too: paired by the nominal centre, a car's far corner (0.7 m
+    from the centre, 2.8 m behind the dominant face the radar sees) is preferred to the face."""
+    if match == "nominal":
+        return np.stack([t.range_m, t.angle_deg], axis=1)
+    if match == "measurable":
+        return np.stack([t.measurable_range_m, t.measurable_angle_deg], axis=1)
+    raise ValueError(f"match is {match!r}, expected one of {MATCH}")
 
 
 def _cell(v):
@@ -264,8 +294,13 @@ def run(
     background: bool = False,
     glint: Spread | None = None,
     leakage: str = "power",
+    match: str = "nominal",
 ) -> dict:
-    """Simulate, estimate and score; write the CSVs and figures; return the summary."""
+    """Simulate, estimate and score; write the CSVs and figures; return the summary.
+
+    ``match``: pair the estimates with Table 2's positions (``nominal``, the paper's ground
+    truth) or with the measurable ones (``measurable``); both tables are scored on the pairs.
+    """
     if method not in METHODS:
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if source not in ("figure", "map"):
@@ -280,6 +315,8 @@ def run(
         raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
     if leakage != "power" and method not in ("fit", "posterior"):
         raise ValueError(f"--leakage is for the fit and the posterior, not {method}")
+    if match not in MATCH:
+        raise ValueError(f"match is {match!r}, expected one of {MATCH}")
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:
@@ -301,10 +338,11 @@ def run(
             background,
             glint,
             leakage,
+            match,
         )
         for case in chosen
     ]
-    rows, per_case = [], []
+    rows, per_case, detections = [], [], []
     from tqdm import tqdm
 
     bar = tqdm(total=len(jobs), desc="table3", unit="case", disable=not progress)
@@ -333,13 +371,15 @@ def run(
                 f.add_done_callback(lambda _: bar.update())
             results = [f.result() for f in futures]
     bar.close()
-    for case_rows, case_summary in results:
+    for case_rows, case_summary, case_detections in results:
         rows.extend(case_rows)
         per_case.append(case_summary)
+        detections.append(case_detections)
     return write_outputs(
         out,
         pd.DataFrame(rows),
         pd.DataFrame(per_case),
+        pd.concat(detections, ignore_index=True),
         method=method,
         source=source,
         seed=seed,
@@ -347,6 +387,7 @@ def run(
         background=background,
         glint=None if glint is None else [glint.lateral_m, glint.depth_m],
         leakage=leakage,
+        match=match,
     )
 
 
@@ -363,9 +404,13 @@ def _stats(df: pd.DataFrame, truth_prefix: str) -> pd.DataFrame:
     return pd.DataFrame(table[STAT_COLUMNS])
 
 
-def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> dict:
+def write_outputs(
+    out: Path, df: pd.DataFrame, cases: pd.DataFrame, detections: pd.DataFrame, **info
+) -> dict:
     with atomic_path(out / "targets.csv") as tmp:
         df.to_csv(tmp, index=False)
+    with atomic_path(out / "detections.csv") as tmp:
+        detections.to_csv(tmp, index=False)
     t3 = _stats(df, "true_")
     t3m = _stats(df, "true_measurable_")
     for name, table in (("table3.csv", t3), ("table3_measurable.csv", t3m)):
@@ -408,7 +453,7 @@ def write_outputs(out: Path, df: pd.DataFrame, cases: pd.DataFrame, **info) -> d
         summary["fit_flags"] = flags
     write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     figures(out, df)
-    print(report(summary, t3))
+    print(report(summary, t3, t3m))
     return summary
 
 
@@ -464,7 +509,7 @@ def fit_flags(df: pd.DataFrame) -> dict | None:
     }
 
 
-def report(summary: dict, t3: pd.DataFrame) -> str:
+def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
     lines = [
         f"Table 3, {summary['method']} on {summary['source']}s, seed {summary['seed']}"
         + (" (with Section 3's extra car in case a)" if summary["text_car"] else " (Table 2)")
@@ -472,16 +517,20 @@ def report(summary: dict, t3: pd.DataFrame) -> str:
         f"targets {summary['targets']}, matched {summary['matched']} "
         f"(detection rate {summary['detection_rate']:.3f}), false alarms {summary['false_alarms']} "
         f"({summary['false_alarms_per_case']:.2f} per case), GOSPA {summary['gospa_total']:.2f}; "
-        f"gate {GATE_M} m / {GATE_DEG} deg",
-        f"{'':6s} {'':6s} " + " ".join(f"{c:>9s}" for c in STAT_COLUMNS),
+        f"gate {GATE_M} m / {GATE_DEG} deg about the {summary.get('match', 'nominal')} truth",
+        f"{'':6s} {'':10s} " + " ".join(f"{c:>9s}" for c in STAT_COLUMNS),
     ]
     for name in ("Range", "Angle"):
-        lines.append(
-            f"{name:6s} {'rotsim':6s} " + " ".join(f"{t3.loc[name, c]:9.4f}" for c in STAT_COLUMNS)
-        )
-        lines.append(
-            f"{'':6s} {'paper':6s} " + " ".join(f"{PAPER[name][c]:9.4f}" for c in STAT_COLUMNS)
-        )
+        for label, values in (
+            ("rotsim", t3.loc[name]),
+            ("paper", PAPER[name]),
+            ("measurable", t3m.loc[name]),
+        ):
+            lines.append(
+                f"{name if label == 'rotsim' else '':6s} {label:10s} "
+                + " ".join(f"{values[c]:9.4f}" for c in STAT_COLUMNS)
+            )
+    lines.append("(measurable: rotsim against each body's measurable range and azimuth)")
     bound = summary.get("detectable")
     if bound is not None:
         lines.append(

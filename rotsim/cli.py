@@ -173,6 +173,14 @@ def _parser() -> argparse.ArgumentParser:
         help="fit, posterior: add each echo and the leakage's side lobe in power (default) or "
         "in amplitude at the phase that fits best",
     )
+    t.add_argument(
+        "--match",
+        choices=("nominal", "measurable"),
+        default="nominal",
+        help="pair the estimates with Table 2's positions (default, the paper's ground truth) "
+        "or with each body's measurable range and azimuth (what the radar sees: a car's "
+        "dominant face, up to 2.2 m before its centre)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     w = sub.add_parser(
@@ -248,6 +256,7 @@ def _table3(args: argparse.Namespace) -> int:
         background=args.background,
         glint=_spread(args.glint),
         leakage=args.leakage,
+        match=args.match,
     )
     return 0
 

@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from experiments.table3 import PAPER_ANGLE_BINS, STAT_COLUMNS, case_scene, fit_flags, run
+from experiments import metrics
+from experiments.table3 import (
+    GATE_DEG,
+    GATE_M,
+    PAPER_ANGLE_BINS,
+    STAT_COLUMNS,
+    case_scene,
+    fit_flags,
+    run,
+    truth_positions,
+)
 from rotsim.cli import main
 from rotsim.glint import Spread
+from rotsim.pipeline import truth
 
 COLUMNS = [
     "case",
@@ -31,13 +43,34 @@ def test_text_car_variant_adds_the_car_to_case_a_only():
     assert len(case_scene("b", text_car=True).targets) == 6
 
 
-@pytest.mark.parametrize("method", ["morph", "cfar", "matched"])
-def test_two_cases_end_to_end(tmp_path, method):
+@pytest.mark.parametrize(
+    ("method", "match"), [("morph", "nominal"), ("cfar", "measurable"), ("matched", "nominal")]
+)
+def test_two_cases_end_to_end(tmp_path, method, match):
     summary = run(
-        tmp_path, method=method, source="map", cases=["e", "aa"], frames=200, progress=False
+        tmp_path,
+        method=method,
+        source="map",
+        cases=["e", "aa"],
+        frames=200,
+        progress=False,
+        match=match,
     )
     df = pd.read_csv(tmp_path / "targets.csv")
     assert list(df.columns) == COLUMNS
+    assert summary["match"] == match
+    # every estimate in detections.csv, each paired one named after its target, within the gate
+    # about the truth it was paired with
+    det = pd.read_csv(tmp_path / "detections.csv", keep_default_na=False)
+    cases = pd.read_csv(tmp_path / "cases.csv").set_index("case")
+    assert det.groupby("case").size().to_dict() == cases["detections"].to_dict()
+    paired = det[det["target"] != ""].merge(df, on=["case", "target"])
+    assert len(paired) == summary["matched"]
+    prefix = "true_" if match == "nominal" else "true_measurable_"
+    assert np.allclose(paired["range_m"], paired["est_range_m"], atol=5e-5)
+    dr = (paired["range_m"] - paired[f"{prefix}range_m"]) / 3.0
+    da = (paired["angle_deg"] - paired[f"{prefix}angle_deg"]) / 20.0
+    assert (dr**2 + da**2 <= 1.0 + 1e-9).all()
     assert len(df) == 8 and sorted(set(df["case"])) == ["aa", "e"]
     # Table 2's values exactly, whatever the estimates
     e = df[df["case"] == "e"].set_index("target")
@@ -64,6 +97,25 @@ def test_two_cases_end_to_end(tmp_path, method):
     bound = summary["detectable"]
     assert bound["expected"] == pytest.approx(df["p_detect"].sum(), abs=0.01)
     assert bound["mean_above"] == int((df["deflection"] >= 5.0).sum()) and bound["of"] == 8
+
+
+def test_pairing_by_the_measurable_truth_takes_the_face_the_radar_sees():
+    """Case dd's car (15 m, 120 deg, heading 90 deg): its dominant face returns 11.5 dB over
+    the next scatterer at 12.78 m, so its measurable range is 12.92 m, 2.1 m before Table 2's
+    centre; a far scatterer (15.69 m, 115.0 deg, 14.9 dB under the face) lies 0.7 m from the
+    centre. Paired by the centre the far scatterer wins; by the measurable truth, the face."""
+    t = truth(case_scene("dd"))
+    car = t.names.index("Car")
+    assert t.measurable_range_m[car] == pytest.approx(12.916, abs=0.01)
+    est = np.array([[12.78, 121.48], [15.69, 115.02]])
+    for match, want in (("nominal", 1), ("measurable", 0)):
+        xy = truth_positions(t, match)[[car]]
+        pairs, _, false = metrics.match(xy, est, gate_m=GATE_M, gate_deg=GATE_DEG)
+        assert pairs.tolist() == [[0, want]] and false.tolist() == [1 - want]
+    with pytest.raises(ValueError, match="match is 'centre', expected one of"):
+        truth_positions(t, "centre")
+    with pytest.raises(ValueError, match="match is 'centre'"):
+        run("unused", cases=["a"], match="centre", progress=False)
 
 
 def test_fit_flags_count_the_matched_poor_and_bounded_fits():
@@ -98,7 +150,7 @@ def report_line(flags) -> str:
         "fit_flags": flags,
     }
     t3 = pd.DataFrame(0.0, index=["Range", "Angle"], columns=STAT_COLUMNS)
-    return report(summary, t3).splitlines()[-1]
+    return report(summary, t3, t3).splitlines()[-1]
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):
@@ -106,7 +158,7 @@ def test_same_seed_same_table_for_any_worker_count(tmp_path):
     a = run(tmp_path / "a", **opts)
     b = run(tmp_path / "b", workers=2, **opts)
     assert a["table3"] == b["table3"]
-    for name in ("targets.csv", "cases.csv"):
+    for name in ("targets.csv", "cases.csv", "detections.csv"):
         assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
     run(tmp_path / "c", seed=1, **opts)
     assert (tmp_path / "c" / "cases.csv").read_text() != (tmp_path / "a" / "cases.csv").read_text()

@@ -88,7 +88,7 @@ DETECT_Z = 5.0
 METHODS = ("morph", "cfar", "matched", "fit", "posterior")
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
-# a car's dominant face lies up to 2.2 m before its footprint centre)
+# a car's dominant face lies about 2 m before its footprint centre)
 MATCH = ("nominal", "measurable")
 ESTIMATE_TAG = (
     0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
@@ -265,8 +265,9 @@ def score_case(
 def truth_positions(t, match: str) -> np.ndarray:
     """The (range, angle) that estimates are paired with: ``nominal`` (Table 2's) or
     ``measurable`` (:func:`rotsim.echoes.measurable`). Scored against the measurable truth, an
-    estimate must be chosen by it too: paired by the nominal centre, a car's far corner (0.7 m
-    from the centre, 2.8 m behind the dominant face the radar sees) is preferred to the face."""
+    estimate must be chosen by it too: paired by the nominal centre, a car's far scatterer (case
+    dd: 0.7 m from the centre, 2.9 m behind the dominant face the radar sees) is preferred to
+    the face."""
     if match == "nominal":
         return np.stack([t.range_m, t.angle_deg], axis=1)
     if match == "measurable":

@@ -179,7 +179,7 @@ def _parser() -> argparse.ArgumentParser:
         default="nominal",
         help="pair the estimates with Table 2's positions (default, the paper's ground truth) "
         "or with each body's measurable range and azimuth (what the radar sees: a car's "
-        "dominant face, up to 2.2 m before its centre)",
+        "dominant face, about 2 m before its centre)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 

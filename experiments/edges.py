@@ -2,6 +2,7 @@
 
     python -m experiments.edges [--seeds 6] [--out results/edges] [--range 9.1] [--rcs -8.1]
                                 [--input model|if] [--leakage power|coherent] [--no-posterior]
+                                [--body person|drone|car]
 
 Where the paper's estimates are worst: the beam of a target at 0 or 180 deg is cut in half by
 the sweep, so a centroid is pulled inwards. Each seed makes four maps (0 and 180 deg in one, 2
@@ -12,7 +13,10 @@ variance on each receiver, keys ``fold_in(fold_in(fold_in(key(0), seed), map), r
 clutter, key ``fold_in(fold_in(key(0), seed), map)``), whose echoes beat coherently with the
 leakage tone's side lobe as a real radar's do; ``--leakage coherent`` fits that beat
 (:func:`estimators.fit.fit_map`). Morph (:func:`estimators.morph.detect_map`), the fit and the
-posterior run on every map; the truth is the targets' slant range and azimuth. Writes
+posterior run on every map; the truth is the targets' slant range and azimuth. ``--body``
+(with ``--input if``) puts Table 2's bodies (:mod:`rotsim.targets`, their own RCS and default
+heading) at the angles instead of points; their truth is the measurable range and azimuth
+(:func:`rotsim.echoes.measurable`), and the bound, which is for points, is left empty. Writes
 ``edges.csv`` (a row per seed, target and method) and ``summary.csv`` (per angle and method:
 bias, SD, mean 90% interval width and coverage, and the Cramer-Rao bound), and prints the
 summary.
@@ -34,14 +38,16 @@ from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
 from estimators.refine import detect_refined
 from experiments import metrics
-from rotsim import expected, maps, signal
+from rotsim import echoes, expected, maps, signal
 from rotsim.atomic import atomic_path
 from rotsim.signal import Radar
+from rotsim.targets import Car, Drone, Person, scene_scatterers
 
 PAIRS = ((0.0, 180.0), (2.0, 178.0), (5.0, 175.0), (10.0, 170.0))
 
 
 INPUTS = ("model", "if")
+BODIES = {"person": Person, "drone": Drone, "car": Car}
 
 
 def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source: str):
@@ -62,21 +68,35 @@ def run(
     posterior: bool = True,
     source: str = "model",
     leakage: str = "power",
+    body: str | None = None,
 ):
     if source not in INPUTS:
         raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
     if leakage not in LEAKAGE:
         raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
+    if body is not None and body not in BODIES:
+        raise ValueError(f"body is {body!r}, expected one of {tuple(BODIES)}")
+    if body is not None and source != "if":
+        raise ValueError(
+            f"body {body!r} needs input 'if' (got {source!r}): the model's maps hold points only"
+        )
     radar = Radar() if source == "model" else Radar(clutter=signal.no_clutter())
     rows = []
     for seed in range(seeds):
         for p, pair in enumerate(PAIRS):
-            truth = np.array([[range_m, a, rcs_dbsm] for a in pair])
             key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), seed), p)
-            targets = expected.MapTargets(
-                range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2]
-            )
-            ds = edge_map(radar, targets, key, source)
+            if body is None:
+                truth = np.array([[range_m, a, rcs_dbsm] for a in pair])
+                targets = expected.MapTargets(
+                    range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2]
+                )
+                ds = edge_map(radar, targets, key, source)
+            else:
+                scat = scene_scatterers([BODIES[body](range_m, a) for a in pair])
+                mr, ma = echoes.measurable(radar.config, radar.beam, scat)
+                truth = np.stack([np.asarray(mr), np.asarray(ma)], axis=1)
+                sweep = signal.simulate(radar, scat, key)
+                ds = maps.range_angle_map(sweep, radar.config, mode="reference")
             methods = {"morph": detect_map(ds)}
             methods["fit"] = detect_refined(ds, method="fit", radar=radar, leakage=leakage)
             if posterior:
@@ -116,6 +136,9 @@ def run(
         df.to_csv(tmp, index=False)
     bound = {}
     for pair in PAIRS:
+        if body is not None:  # the bound is for point targets
+            bound.update({a: (np.nan, np.nan) for a in pair})
+            continue
         b = crb.cramer_rao(
             radar,
             expected.MapTargets(
@@ -159,6 +182,9 @@ def main() -> None:
     ap.add_argument("--no-posterior", action="store_true")
     ap.add_argument("--input", choices=INPUTS, default="model", dest="source")
     ap.add_argument("--leakage", choices=LEAKAGE, default="power")
+    ap.add_argument(
+        "--body", choices=tuple(BODIES), help="Table 2's bodies instead of points (with --input if)"
+    )
     a = ap.parse_args()
     run(
         a.seeds,
@@ -168,6 +194,7 @@ def main() -> None:
         posterior=not a.no_posterior,
         source=a.source,
         leakage=a.leakage,
+        body=a.body,
     )
 
 

@@ -105,6 +105,21 @@ def test_an_echo_beats_with_the_leakage_side_lobe_near_the_beam_peak(tmp_path):
     assert (tmp_path / "summary.csv").is_file()
 
 
+@pytest.mark.slow
+def test_edges_with_bodies_score_against_the_measurable_truth(tmp_path):
+    """Persons at 7 m on IF maps: the fit's range within 3 cm of the measurable slant range
+    (6.93 m; the ground range 7 m is 7 cm further) in the median (a person's range glint
+    reaches 8 cm), and no point-target bound for bodies."""
+    from experiments import edges
+
+    s = edges.run(1, tmp_path, 7.0, -8.1, posterior=False, source="if", body="person")
+    rows = pd.read_csv(tmp_path / "edges.csv")
+    fit = rows[(rows["method"] == "fit") & rows["matched"]]
+    assert len(fit) >= 6
+    assert fit["range_err"].abs().median() < 0.03
+    assert s["crb_angle_sd"].isna().all() and s["crb_range_sd"].isna().all()
+
+
 def test_edges_names_an_unknown_input(tmp_path):
     from experiments import edges
 
@@ -112,4 +127,8 @@ def test_edges_names_an_unknown_input(tmp_path):
         edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="figure")
     with pytest.raises(ValueError, match="leakage is 'sum', expected one of"):
         edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="if", leakage="sum")
+    with pytest.raises(ValueError, match="body 'person' needs input 'if' \\(got 'model'\\)"):
+        edges.run(1, tmp_path, 9.1, -8.1, posterior=False, body="person")
+    with pytest.raises(ValueError, match="body is 'bus', expected one of"):
+        edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="if", body="bus")
     assert not any(tmp_path.iterdir())  # nothing written

@@ -235,6 +235,7 @@ def score_case(
             {
                 "case": case,
                 "target": t.names[i],
+                "kind": bodies[i].kind,
                 "true_range_m": t.range_m[i],
                 "true_angle_deg": t.angle_deg[i],
                 "true_measurable_range_m": round(float(t.measurable_range_m[i]), 4),
@@ -427,6 +428,9 @@ def write_outputs(
         bins.to_csv(tmp, index_label="abs_angle_error_deg")
     with atomic_path(out / "cases.csv") as tmp:
         cases.to_csv(tmp, index=False)
+    kinds = by_kind(df)
+    with atomic_path(out / "table3_by_kind.csv") as tmp:
+        kinds.to_csv(tmp, index=False, float_format="%.4f")
     n_truth = len(df)
     matched = np.asarray(df["matched"], dtype=bool)
     false_alarms = np.asarray(cases["false_alarms"], dtype=float)
@@ -442,6 +446,7 @@ def write_outputs(
         "gate": {"range_m": GATE_M, "angle_deg": GATE_DEG},
         "table3": t3.round(4).to_dict(orient="index"),
         "table3_measurable": t3m.round(4).to_dict(orient="index"),
+        "by_kind": kinds.round(4).to_dict(orient="records"),
         "paper": PAPER,
         "angle_error_bins": bins.to_dict(),
         "paper_angle_error_bins": PAPER_ANGLE_BINS,
@@ -456,6 +461,32 @@ def write_outputs(
     figures(out, df)
     print(report(summary, t3, t3m))
     return summary
+
+
+def by_kind(df: pd.DataFrame) -> pd.DataFrame:
+    """Per kind of body (car, drone, person, ...): targets, matched, the bias and SD (N - 1) of
+    the range and angle errors against the measurable truth, and for methods with intervals the
+    share of matched targets whose 90% interval holds it."""
+    rows = []
+    for kind, g in df.groupby("kind", sort=True):
+        m = g[np.asarray(g["matched"], dtype=bool)]
+        row: dict = {"kind": kind, "targets": len(g), "matched": len(m)}
+        for col in ("range_m", "angle_deg"):
+            err = np.asarray(m[f"est_{col}"], dtype=float) - np.asarray(
+                m[f"true_measurable_{col}"], dtype=float
+            )
+            row[f"{col}_bias"] = float(np.mean(err)) if err.size else np.nan
+            row[f"{col}_sd"] = float(np.std(err, ddof=1)) if err.size > 1 else np.nan
+        if "range_lo" in df:
+            for name, col in (("range", "range_m"), ("angle", "angle_deg")):
+                truth = np.asarray(m[f"true_measurable_{col}"], dtype=float)
+                lo = np.asarray(m[f"{name}_lo"], dtype=float)
+                hi = np.asarray(m[f"{name}_hi"], dtype=float)
+                has = np.isfinite(lo) & np.isfinite(hi)
+                inside = has & (lo <= truth) & (truth <= hi)
+                row[f"{name}_coverage"] = float(inside.sum() / has.sum()) if has.any() else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def _detectable(df: pd.DataFrame) -> dict | None:
@@ -546,6 +577,15 @@ def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
         + "; paper "
         + " / ".join(str(v) for v in PAPER_ANGLE_BINS.values())
     )
+    for k in summary.get("by_kind", []):
+        line = (
+            f"{k['kind']}: matched {k['matched']} of {k['targets']}, against the measurable truth "
+            f"range {k['range_m_bias']:.3f} / {k['range_m_sd']:.3f} m, "
+            f"angle {k['angle_deg_bias']:.2f} / {k['angle_deg_sd']:.2f} deg (bias / SD)"
+        )
+        if "range_coverage" in k:
+            line += f", 90% intervals hold {k['range_coverage']:.0%} / {k['angle_coverage']:.0%}"
+        lines.append(line)
     cover = summary.get("interval_coverage_90")
     if cover is not None:
         lines.append(

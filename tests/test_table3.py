@@ -12,6 +12,7 @@ from experiments.table3 import (
     GATE_M,
     PAPER_ANGLE_BINS,
     STAT_COLUMNS,
+    by_kind,
     case_scene,
     fit_flags,
     run,
@@ -24,6 +25,7 @@ from rotsim.pipeline import truth
 COLUMNS = [
     "case",
     "target",
+    "kind",
     "true_range_m",
     "true_angle_deg",
     "true_measurable_range_m",
@@ -71,6 +73,17 @@ def test_two_cases_end_to_end(tmp_path, method, match):
     dr = (paired["range_m"] - paired[f"{prefix}range_m"]) / 3.0
     da = (paired["angle_deg"] - paired[f"{prefix}angle_deg"]) / 20.0
     assert (dr**2 + da**2 <= 1.0 + 1e-9).all()
+    # per kind: the counts add up, and the best-matched kind's range bias is its mean error
+    kinds = pd.read_csv(tmp_path / "table3_by_kind.csv").set_index("kind")
+    assert set(kinds.index) == set(df["kind"]) and kinds["targets"].sum() == 8
+    assert kinds["matched"].sum() == summary["matched"]
+    if summary["matched"] == 0:  # morph on 200 frames
+        assert kinds["range_m_bias"].isna().all()
+    else:
+        k = kinds["matched"].idxmax()
+        m = df[(df["kind"] == k) & df["matched"]]
+        want = (m["est_range_m"] - m["true_measurable_range_m"]).mean()
+        assert kinds.loc[k, "range_m_bias"] == pytest.approx(want, abs=1e-4)
     assert len(df) == 8 and sorted(set(df["case"])) == ["aa", "e"]
     # Table 2's values exactly, whatever the estimates
     e = df[df["case"] == "e"].set_index("target")
@@ -116,6 +129,32 @@ def test_pairing_by_the_measurable_truth_takes_the_face_the_radar_sees():
         truth_positions(t, "centre")
     with pytest.raises(ValueError, match="match is 'centre'"):
         run("unused", cases=["a"], match="centre", progress=False)
+
+
+def test_by_kind_scores_each_kind_against_the_measurable_truth():
+    df = pd.DataFrame(
+        {
+            "kind": ["person", "person", "person", "car"],
+            "matched": [True, True, False, False],
+            "est_range_m": [10.1, 7.0, None, None],
+            "true_measurable_range_m": [10.0, 7.2, 5.0, 15.0],
+            "est_angle_deg": [31.0, 89.0, None, None],
+            "true_measurable_angle_deg": [30.0, 90.0, 0.0, 60.0],
+            "range_lo": [9.9, 7.1, None, None],
+            "range_hi": [10.3, 7.3, None, None],
+            "angle_lo": [29.0, 80.0, None, None],
+            "angle_hi": [32.0, 85.0, None, None],
+        }
+    )
+    k = by_kind(df).set_index("kind")
+    assert k.loc["person", "targets"] == 3 and k.loc["person", "matched"] == 2
+    assert k.loc["person", "range_m_bias"] == pytest.approx(-0.05)
+    assert k.loc["person", "range_m_sd"] == pytest.approx(np.std([0.1, -0.2], ddof=1))
+    assert k.loc["person", "angle_deg_bias"] == pytest.approx(0.0)
+    # the first holds its truth in range (9.9-10.3) and angle; the second in range only
+    assert k.loc["person", "range_coverage"] == 1.0 and k.loc["person", "angle_coverage"] == 0.5
+    assert k.loc["car", "matched"] == 0 and np.isnan(k.loc["car", "range_m_bias"])
+    assert np.isnan(k.loc["car", "range_coverage"])
 
 
 def test_fit_flags_count_the_matched_poor_and_bounded_fits():

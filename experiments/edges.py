@@ -178,7 +178,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--out", type=Path, default=Path("results/edges"))
     ap.add_argument("--range", type=float, default=9.1, dest="range_m")
-    ap.add_argument("--rcs", type=float, default=-8.1, dest="rcs_dbsm")
+    ap.add_argument("--rcs", type=float, dest="rcs_dbsm", help="point targets' RCS (default -8.1)")
     ap.add_argument("--no-posterior", action="store_true")
     ap.add_argument("--input", choices=INPUTS, default="model", dest="source")
     ap.add_argument("--leakage", choices=LEAKAGE, default="power")
@@ -186,11 +186,13 @@ def main() -> None:
         "--body", choices=tuple(BODIES), help="Table 2's bodies instead of points (with --input if)"
     )
     a = ap.parse_args()
+    if a.body is not None and a.rcs_dbsm is not None:
+        ap.error(f"--rcs {a.rcs_dbsm} is for point targets: a {a.body} has its own RCS")
     run(
         a.seeds,
         a.out,
         a.range_m,
-        a.rcs_dbsm,
+        -8.1 if a.rcs_dbsm is None else a.rcs_dbsm,
         posterior=not a.no_posterior,
         source=a.source,
         leakage=a.leakage,

@@ -120,6 +120,16 @@ def test_edges_with_bodies_score_against_the_measurable_truth(tmp_path):
     assert s["crb_angle_sd"].isna().all() and s["crb_range_sd"].isna().all()
 
 
+def test_edges_cli_refuses_an_rcs_for_a_body(monkeypatch, capsys):
+    from experiments import edges
+
+    monkeypatch.setattr("sys.argv", ["edges", "--input", "if", "--body", "car", "--rcs", "3"])
+    with pytest.raises(SystemExit) as exc:
+        edges.main()
+    assert exc.value.code == 2
+    assert "--rcs 3.0 is for point targets: a car has its own RCS" in capsys.readouterr().err
+
+
 def test_edges_names_an_unknown_input(tmp_path):
     from experiments import edges
 

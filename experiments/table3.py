@@ -477,14 +477,10 @@ def by_kind(df: pd.DataFrame) -> pd.DataFrame:
             )
             row[f"{col}_bias"] = float(np.mean(err)) if err.size else np.nan
             row[f"{col}_sd"] = float(np.std(err, ddof=1)) if err.size > 1 else np.nan
-        if "range_lo" in df:
-            for name, col in (("range", "range_m"), ("angle", "angle_deg")):
-                truth = np.asarray(m[f"true_measurable_{col}"], dtype=float)
-                lo = np.asarray(m[f"{name}_lo"], dtype=float)
-                hi = np.asarray(m[f"{name}_hi"], dtype=float)
-                has = np.isfinite(lo) & np.isfinite(hi)
-                inside = has & (lo <= truth) & (truth <= hi)
-                row[f"{name}_coverage"] = float(inside.sum() / has.sum()) if has.any() else np.nan
+        cover = interval_coverage(g)
+        if cover is not None:
+            row["range_coverage"] = cover["range"]["fraction"]
+            row["angle_coverage"] = cover["angle"]["fraction"]
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -472,11 +472,11 @@ def by_kind(df: pd.DataFrame) -> pd.DataFrame:
         m = g[np.asarray(g["matched"], dtype=bool)]
         row: dict = {"kind": kind, "targets": len(g), "matched": len(m)}
         for col in ("range_m", "angle_deg"):
-            err = np.asarray(m[f"est_{col}"], dtype=float) - np.asarray(
-                m[f"true_measurable_{col}"], dtype=float
+            s = metrics.bland_altman(
+                np.asarray(m[f"true_measurable_{col}"], dtype=float),
+                np.asarray(m[f"est_{col}"], dtype=float),
             )
-            row[f"{col}_bias"] = float(np.mean(err)) if err.size else np.nan
-            row[f"{col}_sd"] = float(np.std(err, ddof=1)) if err.size > 1 else np.nan
+            row[f"{col}_bias"], row[f"{col}_sd"] = s["Bias"], s["SD"]
         cover = interval_coverage(g)
         if cover is not None:
             row["range_coverage"] = cover["range"]["fraction"]

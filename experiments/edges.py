@@ -56,7 +56,12 @@ def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source:
         return expected.sample_map(radar, targets, key)
     if source != "if":
         raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
-    sweep = signal.simulate(radar, expected.scatterers(radar.config, targets), key)
+    return if_map(radar, expected.scatterers(radar.config, targets), key)
+
+
+def if_map(radar: Radar, scat, key: jax.Array):
+    """The IF simulator's reference map of ``scat``."""
+    sweep = signal.simulate(radar, scat, key)
     return maps.range_angle_map(sweep, radar.config, mode="reference")
 
 
@@ -95,8 +100,7 @@ def run(
                 scat = scene_scatterers([BODIES[body](range_m, a) for a in pair])
                 mr, ma = echoes.measurable(radar.config, radar.beam, scat)
                 truth = np.stack([np.asarray(mr), np.asarray(ma)], axis=1)
-                sweep = signal.simulate(radar, scat, key)
-                ds = maps.range_angle_map(sweep, radar.config, mode="reference")
+                ds = if_map(radar, scat, key)
             methods = {"morph": detect_map(ds)}
             methods["fit"] = detect_refined(ds, method="fit", radar=radar, leakage=leakage)
             if posterior:

@@ -297,12 +297,15 @@ def sample_local(
     seed: int = 0,
 ) -> pd.DataFrame:
     """emcee posterior of every window of ``fit`` (see the module docstring): ``fit``'s table
-    with posterior means, SDs and 90% HDIs, and ``tau``, ``acceptance``, ``ess``. Windows whose
-    fit is not ``fit_ok`` are not sampled: their intervals and diagnostics are NaN."""
+    with posterior means, SDs and 90% HDIs, and ``tau``, ``acceptance``, ``ess`` and
+    ``chain_ok`` (False where the chain stopped under 50 autocorrelation times). Windows whose
+    fit is not ``fit_ok`` are not sampled: their intervals and diagnostics are NaN, and
+    ``chain_ok`` False."""
     ang = np.asarray(ds["angle_deg"].values, dtype=float)
     rng = np.asarray(ds["range_m"].values, dtype=float)
     out = fit.to_frame()
     extra: dict[str, list[float]] = {"tau": [], "acceptance": [], "ess": []}
+    chain_ok: list[bool] = []
     free = [0, 1, 2, 3, 4] if fit.fixed_width_deg is not None else [0, 1, 2, 3, 4, 5]
     fixed = np.nan if fit.fixed_width_deg is None else float(fit.fixed_width_deg)
     beam = fit.fixed_width_deg or 30.0
@@ -312,6 +315,7 @@ def sample_local(
                 out.loc[k, col] = np.nan
             for col in extra:
                 extra[col].append(np.nan)
+            chain_ok.append(False)
             continue
         ok = np.isfinite(data)
         rr, aa = np.meshgrid(rng[ri], a_val)
@@ -353,6 +357,8 @@ def sample_local(
         extra["tau"].append(float(np.max(chain.tau)))
         extra["acceptance"].append(chain.acceptance)
         extra["ess"].append(chain.ess)
+        chain_ok.append(not chain.short)
     for col, v in extra.items():
         out[col] = v
+    out["chain_ok"] = np.asarray(chain_ok, dtype=bool)
     return out

@@ -26,7 +26,9 @@ jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every w
   as the 0- and 180-degree targets do.
 - Diagnostics: integrated autocorrelation time (emcee's estimator), acceptance fraction and
   effective sample size; :class:`ChainTooShortWarning` when the chain is shorter than 50
-  autocorrelation times, where those estimates are not reliable.
+  autocorrelation times, where those estimates are not reliable, and ``chain_ok`` False on
+  every target of that group, so the verdict stays with the row (a warning does not reach a
+  table).
 
 Random draws: the walkers' start and emcee's own generator are seeded from
 ``fold_in(key, group)``, so a target's samples do not depend on which others are sampled.
@@ -72,6 +74,7 @@ POSTERIOR_COLUMNS = [
     "tau",
     "acceptance",
     "ess",
+    "chain_ok",
 ]
 RCS_PRIOR_DB = fitmod.RCS_BOX_DB
 # differential-evolution moves: on the fitted scenes' posteriors (range, angle, RCS and floor
@@ -483,7 +486,9 @@ def sample_posterior(
     -------
     PosteriorSolution
         ``table`` has :data:`POSTERIOR_COLUMNS`; ``lo``/``hi`` are 90% HDIs, ``lo68``/``hi68``
-        68% HDIs; ``range_sd``/``angle_sd`` posterior SDs.
+        68% HDIs; ``range_sd``/``angle_sd`` posterior SDs; ``chain_ok`` False where the
+        target's chain stopped at ``steps`` under 50 autocorrelation times (its intervals,
+        tau and ESS are rough; NaN for a target not sampled).
     """
     radar = fitmod.map_radar(ds, radar)
     cfg = radar.config
@@ -643,6 +648,7 @@ def sample_posterior(
                         "tau": float(np.max(chain.tau)),
                         "acceptance": chain.acceptance,
                         "ess": chain.ess,
+                        "chain_ok": not chain.short,
                     },
                 )
             )

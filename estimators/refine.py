@@ -13,7 +13,9 @@ noise's interval convolved with the azimuth and range glint of such a body at th
 ``angle_glint_deg`` and ``range_glint_m`` (0 without a prior). A posterior's 90% interval
 is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about its middle.
 ``bounded`` marks a fit whose solve ended on its box's wall (:func:`estimators.fit.fit_map`):
-a bound, not an estimate, and ``fit_ok`` is False.
+a bound, not an estimate, and ``fit_ok`` is False. A posterior's ``chain_ok`` is False where
+its chain stopped under 50 autocorrelation times (:func:`estimators.posterior.run_emcee`):
+its intervals are rough.
 """
 
 from __future__ import annotations
@@ -69,8 +71,8 @@ def detect_refined(
     prior on the bodies' size; the 90% intervals then hold the glint of such bodies.
     ``leakage``: how an echo and the leakage's side lobe add (:func:`estimators.fit.fit_map`).
 
-    Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``
-    and ``ess``); a map without targets gives an empty table.
+    Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``,
+    ``ess`` and ``chain_ok``); a map without targets gives an empty table.
     """
     if method not in ("fit", "posterior"):
         raise ValueError(f"method is {method!r}, expected 'fit' or 'posterior'")
@@ -115,6 +117,7 @@ def detect_refined(
         out[col] = post[col].to_numpy()
     for col in ("range_lo", "range_hi", "angle_lo", "angle_hi", "tau", "acceptance", "ess"):
         out[col] = post[col].to_numpy()
+    out["chain_ok"] = post["chain_ok"].eq(True).to_numpy()  # NaN (not sampled): not ok
     out = out.astype({"fit_ok": bool}).reset_index(drop=True).pipe(_finite_sd)
     return _with_glint(out, ds, radar, glint)
 

@@ -94,13 +94,16 @@ ESTIMATE_TAG = (
     0x7E57  # the estimators' key: fold_in(case key, tag), apart from the simulator's tags
 )
 BACKGROUND_TAG = 0xB6  # the empty-site sweep's noise key: fold_in(case key, tag)
-# what fit and posterior add to targets.csv: SDs and 90% intervals, and the fit's verdict
+# what fit and posterior add to targets.csv: SDs and 90% intervals, the fit's verdict, and
+# the posterior's chain's (where a method has them)
 UNCERTAINTY_COLUMNS = (
     *INTERVAL_COLUMNS,
     "angle_glint_deg",
     "range_glint_m",
     "bounded",
     "fit_ok",
+    "tau",
+    "chain_ok",
 )
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
@@ -457,6 +460,9 @@ def write_outputs(
     flags = fit_flags(df)
     if flags is not None:
         summary["fit_flags"] = flags
+    chains = chain_flags(df)
+    if chains is not None:
+        summary["chain_flags"] = chains
     write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     figures(out, df)
     print(report(summary, t3, t3m))
@@ -537,6 +543,22 @@ def fit_flags(df: pd.DataFrame) -> dict | None:
     }
 
 
+def chain_flags(df: pd.DataFrame) -> dict | None:
+    """Of the matched targets, how many posterior chains stopped under 50 autocorrelation
+    times (``chain_ok`` False: rough intervals), and the 90% intervals' coverage of the rest
+    and of those; ``None`` for methods without chains."""
+    if "chain_ok" not in df:
+        return None
+    m = df.loc[np.asarray(df["matched"], dtype=bool)]
+    ok = np.asarray([v is True or v is np.True_ for v in m["chain_ok"]], dtype=bool)
+    out: dict = {"matched": len(m), "short": int(np.sum(~ok))}
+    for name, part in (("coverage_ok", m.loc[ok]), ("coverage_short", m.loc[~ok])):
+        cover = interval_coverage(part)
+        if cover is not None:
+            out[name] = {k: cover[k]["fraction"] for k in ("range", "angle")}
+    return out
+
+
 def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
     lines = [
         f"Table 3, {summary['method']} on {summary['source']}s, seed {summary['seed']}"
@@ -599,6 +621,19 @@ def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
             f"fits reported poor (fit_ok False): {flags['not_ok']} of {flags['matched']} "
             f"matched, {flags['bounded']} of them on their box's wall (bounded)"
         )
+    chains = summary.get("chain_flags")
+    if chains is not None:
+        line = (
+            f"posterior chains under 50 autocorrelation times (chain_ok False): "
+            f"{chains['short']} of {chains['matched']} matched"
+        )
+        if chains["short"] and chains["short"] < chains["matched"]:
+            ok, short = chains["coverage_ok"], chains["coverage_short"]
+            line += (
+                f"; 90% intervals hold {ok['range']:.0%} / {ok['angle']:.0%} (range / angle) "
+                f"of the others, {short['range']:.0%} / {short['angle']:.0%} of them"
+            )
+        lines.append(line)
     return "\n".join(lines)
 
 

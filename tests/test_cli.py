@@ -160,8 +160,10 @@ def test_estimate_fits_the_real_figure(tmp_path, shared_data, capsys):
     with pytest.warns(ChainTooShortWarning):
         assert main([*args, *ext, "--value-range", "46.1645", "52.6242"]) == 0
     det = pd.read_csv(out)
+    # the warning's verdict stays with the rows: at least one chain is marked short
+    assert det.chain_ok.dtype == bool and not det.chain_ok.all(), det.chain_ok
     det = det[det.fit_ok]
     for r, a in [(7.0, 30.0), (9.0, 60.0), (11.0, 90.0), (13.0, 120.0)]:
         d = (abs(det.range_m - r) <= 0.4) & (abs(det.angle_deg - a) <= 4.5)
         assert d.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
-    assert {"range_lo", "range_hi", "angle_lo", "angle_hi", "tau"} <= set(det.columns)
+    assert {"range_lo", "range_hi", "angle_lo", "angle_hi", "tau", "chain_ok"} <= set(det.columns)

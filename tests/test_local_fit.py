@@ -64,6 +64,7 @@ def test_posterior_interval_of_a_blob_holds_the_truth():
     p = post.iloc[0]
     assert p.range_lo < TRUE[0] < p.range_hi and p.angle_lo < TRUE[1] < p.angle_hi
     assert p.acceptance > 0.2 and np.isfinite(p.tau)
+    assert p.chain_ok  # no ChainTooShortWarning (warnings are errors here)
 
 
 def test_bad_input_is_named():

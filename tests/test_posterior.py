@@ -145,6 +145,8 @@ def test_posterior_of_a_fitted_scene_covers_the_truth(tmp_path):
     post = posterior.sample_posterior(ds, sol, radar=radar)
     t = post.to_frame()
     assert list(t.columns) == posterior.POSTERIOR_COLUMNS and len(t) == sol.count == 4
+    # no ChainTooShortWarning was raised (warnings are errors here): every chain is ok
+    assert t["chain_ok"].tolist() == [True] * 4
     order = np.argsort(t["range_m"].to_numpy())
     want = TRUTH[np.argsort(TRUTH[:, 0])]
     t = t.iloc[order]
@@ -164,7 +166,13 @@ def test_posterior_of_a_fitted_scene_covers_the_truth(tmp_path):
     if [int(order[0])] in post.groups:
         assert one.range_m.iloc[int(order[0])] == t.range_m.iloc[0]
     assert np.isfinite(one.range_lo.iloc[int(order[0])])
-    assert one.iloc[others][["range_m", "angle_lo", "tau"]].isna().all().all()
+    assert one.iloc[others][["range_m", "angle_lo", "tau", "chain_ok"]].isna().all().all()
+    # a chain stopped far short of 50 autocorrelation times warns and marks its rows
+    with pytest.warns(posterior.ChainTooShortWarning):
+        cut = posterior.sample_posterior(
+            ds, sol, radar=radar, targets=[int(order[0])], steps=40, burn=10, min_steps=None
+        ).to_frame()
+    assert not cut.chain_ok.iloc[int(order[0])]  # False (a NaN would be truthy)
     with pytest.raises(ValueError, match=r"targets \[7\] are not fitted targets"):
         posterior.sample_posterior(ds, sol, radar=radar, targets=[7])
     png = posterior.corner_plot(post, 0, tmp_path / "corner.png", truth=want[0])

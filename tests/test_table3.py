@@ -14,6 +14,7 @@ from experiments.table3 import (
     STAT_COLUMNS,
     by_kind,
     case_scene,
+    chain_flags,
     fit_flags,
     run,
     truth_positions,
@@ -171,7 +172,36 @@ def test_fit_flags_count_the_matched_poor_and_bounded_fits():
     assert "2 of 3 matched, 1 of them on their box's wall" in line
 
 
+def test_chain_flags_count_the_short_chains_and_split_the_coverage():
+    df = pd.DataFrame(
+        {
+            "matched": [True, True, True, False],
+            "chain_ok": [True, False, True, None],
+            "true_measurable_range_m": [10.0, 7.2, 5.0, 15.0],
+            "true_measurable_angle_deg": [30.0, 90.0, 0.0, 60.0],
+            "range_lo": [9.9, 7.0, 5.5, None],
+            "range_hi": [10.3, 7.3, 5.9, None],
+            "angle_lo": [29.0, 80.0, -1.0, None],
+            "angle_hi": [32.0, 85.0, 1.0, None],
+        }
+    )
+    flags = chain_flags(df)
+    assert flags["matched"] == 3 and flags["short"] == 1
+    # the two ok chains: range held by the first only, angle by both; the short one: range only
+    assert flags["coverage_ok"] == {"range": 0.5, "angle": 1.0}
+    assert flags["coverage_short"] == {"range": 1.0, "angle": 0.0}
+    assert chain_flags(df.drop(columns=["chain_ok"])) is None
+    assert report_lines(chain_flags=flags)[-1] == (
+        "posterior chains under 50 autocorrelation times (chain_ok False): 1 of 3 matched; "
+        "90% intervals hold 50% / 100% (range / angle) of the others, 100% / 0% of them"
+    )
+
+
 def report_line(flags) -> str:
+    return report_lines(fit_flags=flags)[-1]
+
+
+def report_lines(**extra) -> list[str]:
     from experiments.table3 import report
 
     summary = {
@@ -186,10 +216,10 @@ def report_line(flags) -> str:
         "false_alarms_per_case": 0.0,
         "gospa_total": 0.0,
         "angle_error_bins": {"all": dict.fromkeys(PAPER_ANGLE_BINS, 0)},
-        "fit_flags": flags,
+        **extra,
     }
     t3 = pd.DataFrame(0.0, index=["Range", "Angle"], columns=STAT_COLUMNS)
-    return report(summary, t3, t3).splitlines()[-1]
+    return report(summary, t3, t3).splitlines()
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):

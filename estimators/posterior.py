@@ -456,7 +456,7 @@ def sample_posterior(
     walkers: int = 16,
     steps: int = 2500,
     burn: int = 300,
-    min_steps: int | None = 1000,
+    min_steps: int | None = 600,
     key: jax.Array | None = None,
     window_m: float = 0.8,
     window_deg: float = 20.0,
@@ -473,7 +473,12 @@ def sample_posterior(
     walkers, steps, burn, min_steps : int
         emcee walkers per parameter group of 4; at most ``steps`` per walker, stopping from
         ``min_steps`` (at most ``steps``; None: always ``steps``) on once the kept chain is 50
-        autocorrelation times long (:func:`run_emcee`); ``burn`` steps discarded.
+        autocorrelation times long (:func:`run_emcee`); ``burn`` steps discarded. The default
+        600 keeps 300 steps, 50 tau for tau up to 6 steps (the fitted targets' chains have 4-11
+        with the Laplace proposals), so the stop is emcee's 50-tau rule, not a floor: the
+        chain of 600 steps is the first 600 of a longer run's (the same seed), an ESS of 800
+        (16 walkers at tau 6) leaves a standard error of 0.08 posterior SD on a 90% interval's
+        ends (Gaussian).
     key : jax.random key, optional
         Seeds the walkers and emcee (default ``jax.random.key(0)``).
     window_m, window_deg : float

@@ -48,6 +48,7 @@ PAIRS = ((0.0, 180.0), (2.0, 178.0), (5.0, 175.0), (10.0, 170.0))
 
 INPUTS = ("model", "if")
 BODIES = {"person": Person, "drone": Drone, "car": Car}
+POINT_RCS_DBSM = -8.1  # --rcs default: the point targets' RCS
 
 
 def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source: str):
@@ -182,7 +183,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--out", type=Path, default=Path("results/edges"))
     ap.add_argument("--range", type=float, default=9.1, dest="range_m")
-    ap.add_argument("--rcs", type=float, dest="rcs_dbsm", help="point targets' RCS (default -8.1)")
+    ap.add_argument(
+        "--rcs", type=float, dest="rcs_dbsm", help=f"point targets' RCS (default {POINT_RCS_DBSM})"
+    )
     ap.add_argument("--no-posterior", action="store_true")
     ap.add_argument("--input", choices=INPUTS, default="model", dest="source")
     ap.add_argument("--leakage", choices=LEAKAGE, default="power")
@@ -196,7 +199,7 @@ def main() -> None:
         a.seeds,
         a.out,
         a.range_m,
-        -8.1 if a.rcs_dbsm is None else a.rcs_dbsm,
+        POINT_RCS_DBSM if a.rcs_dbsm is None else a.rcs_dbsm,
         posterior=not a.no_posterior,
         source=a.source,
         leakage=a.leakage,

@@ -44,7 +44,11 @@ The steps:
 5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
    target fitted once more with its neighbours at their new values: each target's optimistix
    result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
-   ``(J^T J)^-1`` come from this solve;
+   ``(J^T J)^-1`` come from this solve; then the weaker of two targets in each other's window
+   is tested with its neighbours refitted without it (:func:`_absorbed`): where they explain
+   its window to within ``min_delta_chi2`` times the correlation area it is dropped and step
+   5 runs again (two solves on one body: on Table 2's fit, 7 of the 17 false alarms, no
+   target lost);
 6. the covariance scaled by the window's residual correlation area (:func:`correlation_area`):
    the weights whiten each pixel, but the model mismatch (clutter, a person's several
    scatterers, a car's extent) is structured, spread over a target's response, so neighbouring
@@ -911,7 +915,9 @@ def fit_map(
         Levenberg-Marquardt steps per target's solve; the joint fit gets four times as many.
     min_delta_chi2 : float
         A target must lower its window's chi-square by this much to stay (25: five sigma),
-        the drop divided by the window's residual correlation area (:func:`correlation_area`).
+        the drop divided by the window's residual correlation area (:func:`correlation_area`);
+        with held neighbours (step 4) and, for the weaker of two close targets, with its
+        neighbours refitted without it (step 5b).
     max_chi2_dof : float
         Above this chi-square per degree of freedom in its window a target's fit is poor.
     rtol, atol : float
@@ -1150,24 +1156,38 @@ def fit_map(
         empty.dropped = dropped
         return empty
 
-    # 5. final fit of the survivors, re-windowed about their fitted positions
+    # 5. final fit of the survivors, re-windowed about their fitted positions; then (5b) a
+    # target that a neighbour in its window can stand in for is dropped and the rest refitted
     kept = best[keep]
-    m = kept.shape[0]
-    size = _bucket(m)
-    b1 = np.interp(kept[:, 0], phys_r, np.arange(phys_r.size))
-    f1 = np.interp(kept[:, 1], phys_a, np.arange(phys_a.size))
-    params = np.zeros((size, PARAMS))
-    params[:, :3], _, win, win_f, win_b, win_n, wdata, real = _prepare(
-        problem, data, kept[:, :3], f1, b1, hf, hb, window_m, window_deg, mode
-    )
-    params[:m, 2:] = kept[:, 2:]  # the fitted RCS and floor, not _prepare's starts
-    if problem.coherent:
-        params = _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, max_steps, tol)
-    vals, res, nsteps, weight, mismatch, _ = _refit(
-        problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
-    )
-    value = np.array(vals)[:, 0]
-    value[~real] = params[~real]
+    while True:
+        final = _final_fit(
+            problem, data, kept, phys_r, phys_a, (hf, hb), (window_m, window_deg), max_steps, tol
+        )
+        value, res, nsteps, weight, mismatch, win, win_f, win_b, win_n, wdata, real = final
+        m = kept.shape[0]
+        th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
+        area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
+        gone = _absorbed(
+            problem,
+            value,
+            win_f,
+            win_b,
+            win_n,
+            wdata,
+            weight,
+            real,
+            area,
+            min_delta_chi2,
+            (window_m, window_deg),
+            max_steps,
+            tol,
+        )
+        if not gone.any():
+            break
+        dropped += int(gone.sum())
+        kept = value[real & ~gone]
+    size = value.shape[0]
+    area = area[:m]
     result = np.asarray(res)[:, 0].astype(int)
     steps = np.asarray(nsteps)[:, 0].astype(int)
     if throw and np.any(result[real] != 0):
@@ -1183,9 +1203,8 @@ def fit_map(
             problem, th, lf, jnp.asarray(value), win_f, win_b, win_n, wdata, weight
         )
     )
-    # 6. correlated residuals: A neighbouring pixels count as about one independent sample;
-    # residuals larger than modelled where the target's Jacobian is: the sandwich
-    area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, np.arange(size) < m)[:m]
+    # 6. correlated residuals: A neighbouring pixels count as about one independent sample
+    # (area, from 5b); residuals larger than modelled where the target's Jacobian is: the sandwich
     cov = np.full((m, PARAMS, PARAMS), np.nan)
     scale = np.ones(m)
     for i in range(m):
@@ -1229,6 +1248,32 @@ def fit_map(
         background=static,
         coherent=coherent,
     )
+
+
+def _final_fit(problem, data, kept, phys_r, phys_a, half, window, max_steps, tol):
+    """Step 5: targets ``kept`` (m, 4) re-windowed about their positions (``half``: the
+    windows' half-widths in frames and bins; ``window``: in m and deg) and each solved once
+    more with its neighbours at their values (edge restarts first with the cross term).
+    Returns the values (padded, 4), result codes, steps, weights, mismatch, the windows (as
+    :func:`_prepare`) and which rows are real."""
+    (hf, hb), (window_m, window_deg) = half, window
+    m = kept.shape[0]
+    size = _bucket(m)
+    b1 = np.interp(kept[:, 0], phys_r, np.arange(phys_r.size))
+    f1 = np.interp(kept[:, 1], phys_a, np.arange(phys_a.size))
+    params = np.zeros((size, PARAMS))
+    params[:, :3], _, win, win_f, win_b, win_n, wdata, real = _prepare(
+        problem, data, kept[:, :3], f1, b1, hf, hb, window_m, window_deg, problem.mode
+    )
+    params[:m, 2:] = kept[:, 2:]  # the fitted RCS and floor, not _prepare's starts
+    if problem.coherent:
+        params = _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, max_steps, tol)
+    vals, res, nsteps, weight, mismatch, _ = _refit(
+        problem, params, win_f, win_b, win_n, wdata, real, max_steps, tol
+    )
+    value = np.array(vals)[:, 0]
+    value[~real] = params[~real]
+    return value, res, nsteps, weight, mismatch, win, win_f, win_b, win_n, wdata, real
 
 
 def _initial_floor(wdata: np.ndarray, mean0: np.ndarray, mode: str) -> np.ndarray:
@@ -1471,6 +1516,117 @@ def _duplicates(best: np.ndarray, real: np.ndarray, dr: float) -> np.ndarray:
         near[i] = False
         keep &= ~(near & (best[:, 2] <= best[i, 2]))
     return keep
+
+
+@eqx.filter_jit
+def _chi2_cross(problem, theta, log_floor, cross, win_f, win_b, win_n, data, weight):
+    """Each window's chi-square with the leakage cross term of target ``cross[t]`` (the
+    window's own target when it is ``t``)."""
+
+    def one(t):
+        w = (log_floor[t], win_f[t], win_b[t], win_n[t], data[t], weight[t])
+        mean = problem.fitted_mean(theta, cross[t], *w)
+        return jnp.sum(((data[t] - mean) * weight[t]) ** 2)
+
+    return jax.vmap(one)(jnp.arange(theta.shape[0]))
+
+
+def _absorbed(
+    problem,
+    value,
+    win_f,
+    win_b,
+    win_n,
+    wdata,
+    weight,
+    real,
+    area,
+    min_delta,
+    sep,
+    max_steps,
+    tol,
+) -> np.ndarray:
+    """Targets that a stronger neighbour in their window stands in for (fit step 5b).
+
+    Step 4's test removes a target with its neighbours held; two solves on one body (a
+    person's two scatterers, a glinting drone) share its power, so each one's removal costs
+    a lot while the other is held where it shared. Here the weaker of two targets within
+    ``sep`` (range m, angle deg: each in the other's window) is removed and its neighbours
+    refitted (one solve each, in their windows, from the fit): when its window's chi-square
+    then rises by less than ``min_delta`` times its correlation area, as in step 4, the
+    neighbours explain its pixels and it goes. A likelihood-ratio test with the smaller model
+    refitted, as stepwise regression tests a term; the neighbour is fitted in its own window,
+    not in this one, so the rise is if anything too large and a real second target stays.
+    Targets whose tests could touch (neighbours of neighbours) are tested in separate
+    batches, the weakest first. Returns the targets to drop."""
+    th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
+    with_t, without = (
+        np.asarray(x, dtype=float)
+        for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
+    )
+    delta = np.where(real, (without - with_t) / area, np.inf)
+    near = (
+        real[:, None]
+        & real[None, :]
+        & (np.abs(value[:, None, 0] - value[None, :, 0]) < sep[0])
+        & (np.abs(value[:, None, 1] - value[None, :, 1]) < sep[1])
+    )
+    np.fill_diagonal(near, False)
+    stronger = near & (delta[None, :] > delta[:, None])
+    untested = real & stronger.any(axis=1)
+    gone = np.zeros(real.shape, dtype=bool)
+    while untested.any():
+        batch: list[int] = []
+        zone = np.zeros(real.shape, dtype=bool)
+        for j in np.argsort(np.where(untested, delta, np.inf), kind="stable"):
+            if not untested[j]:
+                break
+            reach = near[j].copy()
+            reach[j] = True
+            if (reach & zone).any():
+                continue
+            batch.append(int(j))
+            zone |= reach | near[reach].any(axis=0)
+        idx = np.array(batch)
+        theta = value.copy()
+        theta[gone | np.isin(np.arange(real.size), idx), 2] = DEAD_RCS_DB
+        partners = np.flatnonzero(near[idx].any(axis=0) & ~gone & (theta[:, 2] > DEAD_RCS_DB))
+        if partners.size:
+            vals, _, _, _ = _local_fits(
+                problem,
+                theta[:, :3],
+                theta[partners][:, None, :],
+                np.ones((partners.size, 1), dtype=bool),
+                partners,
+                win_f,
+                win_b,
+                win_n,
+                wdata,
+                weight,
+                max_steps,
+                tol,
+            )
+            theta[partners] = vals[:, 0]
+        # each tested window's model with the leakage cross term of its strongest neighbour
+        cross = np.arange(real.size)
+        cross[idx] = [int(np.argmax(np.where(near[j], delta, -np.inf))) for j in idx]
+        chi2 = np.asarray(
+            _chi2_cross(
+                problem,
+                jnp.asarray(theta[:, :3], th.dtype),
+                jnp.asarray(theta[:, 3], lf.dtype),
+                jnp.asarray(cross),
+                win_f,
+                win_b,
+                win_n,
+                wdata,
+                weight,
+            ),
+            dtype=float,
+        )
+        gone[idx] = (chi2[idx] - with_t[idx]) / area[idx] < min_delta
+        untested[idx] = False
+    return gone
 
 
 def _prune(best: np.ndarray, delta: np.ndarray, real: np.ndarray, min_delta: float, dr: float):

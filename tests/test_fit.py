@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from estimators import fit
-from rotsim import expected, mapsim
+from rotsim import config, expected, mapsim
 from rotsim.config import RadarConfig
 from rotsim.signal import Radar
 
@@ -115,6 +115,62 @@ def test_two_starts_on_one_target_keep_it():
     want = TRUTH[np.argsort(TRUTH[:, 0]), :2]
     np.testing.assert_array_less(np.abs(got[:, 0] - want[:, 0]), 0.05)
     np.testing.assert_array_less(np.abs(got[:, 1] - want[:, 1]), 2.0)
+
+
+def _final_state(ds, radar, sol, kept):
+    """fit_map's step 5 on the rows ``kept`` (range, angle, RCS, log floor) of ``sol``'s map,
+    and step 5b's verdict on them."""
+    data, n_rx = fit.map_data(ds)
+    problem = fit.make_problem(
+        radar, sol.mode, sol.window_name, n_rx, None, data.shape, sol.coherent
+    )
+    phys_r, phys_a = expected.physical_axes(CFG, sol.mode)
+    dr = float(config.range_bin(CFG))
+    da = float(np.median(np.abs(np.diff(phys_a))))
+    half = (max(1, round(20.0 / da)), max(1, round(0.8 / dr)))
+    tol = (1e-4, 1e-4)
+    value, _, _, weight, _, _, win_f, win_b, win_n, wdata, real = fit._final_fit(
+        problem, data, kept, phys_r, phys_a, half, (0.8, 20.0), 64, tol
+    )
+    th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
+    area = fit._areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
+    gone = fit._absorbed(
+        problem, value, win_f, win_b, win_n, wdata, weight, real, area, 25.0, (0.8, 20.0), 64, tol
+    )
+    return value, real, gone
+
+
+def test_a_second_solve_on_one_target_is_absorbed_and_a_real_neighbour_stays():
+    """Step 5b. Two solves on one body share its power, and with the other held each one's
+    removal costs more than the test's 25 (Table 2 cases e and h of the fit: a person at 9 m
+    held by solves 5.5 deg apart, one at 7 m by solves 0.25 deg apart). Removed with its
+    neighbour refitted, the weaker costs little and goes; a real target 0.5 m behind another
+    at the same angle (within its window) is not explained by it."""
+    ds, radar = model_map(seed=11)
+    starts = pd.DataFrame(to_labels(ds, TRUTH[:, :2]), columns=["range_m", "angle_deg"])
+    sol = fit.fit_map(ds, starts, radar=radar)
+    assert sol.count == 4 and sol.dropped == 0
+    rows = np.stack([sol.range_m, sol.angle_deg, sol.rcs_dbsm, sol.log_floor], axis=1)
+    i = int(np.argmin(np.abs(rows[:, 0] - TRUTH[0, 0])))
+    twin = rows[i].copy()
+    twin[1] += 4.0
+    rows[i, 2] -= 3.0  # the pair shares the target's power
+    twin[2] = rows[i, 2]
+    value, real, gone = _final_state(ds, radar, sol, np.concatenate([rows, twin[None]]))
+    assert real.sum() == 5 and gone.sum() == 1 and gone[[i, 4]].any()
+    # the one that stays is on the target
+    stay = 4 if gone[i] else i
+    assert abs(value[stay, 0] - TRUTH[0, 0]) < 0.05 and abs(value[stay, 1] - TRUTH[0, 1]) < 2.0
+
+    truth = np.concatenate([TRUTH, [[8.6, 15.0, -5.0]]])
+    targets = expected.MapTargets(range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2])
+    ds2 = expected.sample_map(radar, targets, jax.random.key(12))
+    starts2 = pd.DataFrame(to_labels(ds2, truth[:, :2]), columns=["range_m", "angle_deg"])
+    sol2 = fit.fit_map(ds2, starts2, radar=radar)
+    assert sol2.count == 5 and sol2.dropped == 0
+    got = np.stack([sol2.range_m, sol2.angle_deg], 1)
+    for r, a, _ in truth:
+        assert np.min(np.hypot(got[:, 0] - r, (got[:, 1] - a) / 10.0)) < 0.2
 
 
 def test_correlated_residuals_widen_the_covariance_by_their_correlation_area():

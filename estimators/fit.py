@@ -1170,17 +1170,12 @@ def fit_map(
         gone = _absorbed(
             problem,
             value,
-            win_f,
-            win_b,
-            win_n,
-            wdata,
-            weight,
             real,
             area,
-            min_delta_chi2,
-            (window_m, window_deg),
-            max_steps,
-            tol,
+            (win_f, win_b, win_n, wdata, weight),
+            min_delta=min_delta_chi2,
+            sep=(window_m, window_deg),
+            steps=(max_steps, tol),
         )
         if not gone.any():
             break
@@ -1534,17 +1529,13 @@ def _chi2_cross(problem, theta, log_floor, cross, win_f, win_b, win_n, data, wei
 def _absorbed(
     problem,
     value,
-    win_f,
-    win_b,
-    win_n,
-    wdata,
-    weight,
     real,
     area,
+    windows,
+    *,
     min_delta,
     sep,
-    max_steps,
-    tol,
+    steps,
 ) -> np.ndarray:
     """Targets that a stronger neighbour in their window stands in for (fit step 5b).
 
@@ -1558,7 +1549,10 @@ def _absorbed(
     refitted, as stepwise regression tests a term; the neighbour is fitted in its own window,
     not in this one, so the rise is if anything too large and a real second target stays.
     Targets whose tests could touch (neighbours of neighbours) are tested in separate
-    batches, the weakest first. Returns the targets to drop."""
+    batches, the weakest first. ``windows``: the windows' frames, bins, neighbours, data and
+    weights; ``steps``: the solves' step limit and tolerances. Returns the targets to drop."""
+    win_f, win_b, win_n, wdata, weight = windows
+    max_steps, tol = steps
     th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
     with_t, without = (
         np.asarray(x, dtype=float)
@@ -1592,20 +1586,10 @@ def _absorbed(
         theta[gone | np.isin(np.arange(real.size), idx), 2] = DEAD_RCS_DB
         partners = np.flatnonzero(near[idx].any(axis=0) & ~gone & (theta[:, 2] > DEAD_RCS_DB))
         if partners.size:
-            vals, _, _, _ = _local_fits(
-                problem,
-                theta[:, :3],
-                theta[partners][:, None, :],
-                np.ones((partners.size, 1), dtype=bool),
-                partners,
-                win_f,
-                win_b,
-                win_n,
-                wdata,
-                weight,
-                max_steps,
-                tol,
-            )
+            live = np.ones((partners.size, 1), dtype=bool)
+            vals = _local_fits(
+                problem, theta[:, :3], theta[partners][:, None, :], live, partners, *windows, *steps
+            )[0]
             theta[partners] = vals[:, 0]
         # each tested window's model with the leakage cross term of its strongest neighbour
         cross = np.arange(real.size)

@@ -135,7 +135,14 @@ def _final_state(ds, radar, sol, kept):
     th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
     area = fit._areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
     gone = fit._absorbed(
-        problem, value, win_f, win_b, win_n, wdata, weight, real, area, 25.0, (0.8, 20.0), 64, tol
+        problem,
+        value,
+        real,
+        area,
+        (win_f, win_b, win_n, wdata, weight),
+        min_delta=25.0,
+        sep=(0.8, 20.0),
+        steps=(64, tol),
     )
     return value, real, gone
 

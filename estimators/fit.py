@@ -44,11 +44,14 @@ The steps:
 5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
    target fitted once more with its neighbours at their new values: each target's optimistix
    result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
-   ``(J^T J)^-1`` come from this solve; then the weaker of two targets in each other's window
+   ``(J^T J)^-1`` come from this solve (for two targets within ``window_m`` in range and
+   ``2 window_deg`` in angle, one solve of both at once over both windows, :func:`_joint_pairs`:
+   the block solves zig-zag along the valley of two targets in one beam); then the weaker of
+   two targets in each other's window
    is tested with its neighbours refitted without it (:func:`_absorbed`): where they explain
    its window to within ``min_delta_chi2`` times the correlation area it is dropped and step
-   5 runs again (two solves on one body: on Table 2's fit, 7 of the 17 false alarms, no
-   target lost);
+   5 runs again (two solves on one body: on Table 2's fit the false alarms fell from 17 to
+   11, no target lost);
 6. the covariance scaled by the window's residual correlation area (:func:`correlation_area`):
    the weights whiten each pixel, but the model mismatch (clutter, a person's several
    scatterers, a car's extent) is structured, spread over a target's response, so neighbouring
@@ -66,8 +69,9 @@ All targets are fitted at once in the sense that every window's model holds ever
 it, but the solves are block-coordinate (each target's four parameters with its neighbours held,
 two passes), not one Levenberg-Marquardt over all parameters: that joint solve, tried first,
 took 153 s per Table 2 case (21 targets, a 52,000 x 84 Jacobian per step) on 2 cores, against
-a few seconds for the vmapped blocks. Where windows overlap strongly the blocks' covariances
-leave out the targets' cross-correlation.
+a few seconds for the vmapped blocks. Close pairs get one joint solve of their 8 parameters
+(step 5). Where windows overlap strongly the blocks' covariances leave out the targets'
+cross-correlation.
 
 Without a window (reference and magnitude maps) the leakage tone's range side lobe at a faint
 target's bins is a tenth or more of its echo, and the IF adds the two coherently: over the
@@ -598,14 +602,19 @@ def _local_fits(
         jnp.asarray(mask),
         jnp.asarray(rows, dtype=dtype),
         jnp.asarray(flat, dtype=dtype),
-        jnp.asarray(np.asarray(win_f)[take]),
-        jnp.asarray(np.asarray(win_b)[take]),
-        jnp.asarray(np.asarray(data)[take]),
-        jnp.asarray(np.asarray(weight)[take]),
+        *_taken(take, win_f, win_b, data, weight),
         max_steps,
         tol,
     )
     return tuple(np.asarray(x)[:pairs].reshape(n, s, *x.shape[1:]) for x in out)
+
+
+def _taken(
+    take: np.ndarray, win_f, win_b, data, weight
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """The windows' frames, bins, data and weights at rows ``take`` (each solve's windows)."""
+    f, b, d, w = (jnp.asarray(np.asarray(a)[take]) for a in (win_f, win_b, data, weight))
+    return f, b, d, w
 
 
 @eqx.filter_jit
@@ -1165,6 +1174,10 @@ def fit_map(
         )
         value, res, nsteps, weight, mismatch, win, win_f, win_b, win_n, wdata, real = final
         m = kept.shape[0]
+        windows = (win_f, win_b, win_n, wdata, weight)
+        value, joint_code, joint_steps = _joint_pairs(
+            problem, value, real, windows, (window_m, 2.0 * window_deg), (max_steps, tol)
+        )
         th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
         area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
         gone = _absorbed(
@@ -1172,7 +1185,7 @@ def fit_map(
             value,
             real,
             area,
-            (win_f, win_b, win_n, wdata, weight),
+            windows,
             min_delta=min_delta_chi2,
             sep=(window_m, window_deg),
             steps=(max_steps, tol),
@@ -1183,8 +1196,9 @@ def fit_map(
         kept = value[real & ~gone]
     size = value.shape[0]
     area = area[:m]
-    result = np.asarray(res)[:, 0].astype(int)
-    steps = np.asarray(nsteps)[:, 0].astype(int)
+    # a pair solved jointly reports that solve's result and steps
+    result = np.where(joint_code >= 0, joint_code, np.asarray(res)[:, 0]).astype(int)
+    steps = np.where(joint_code >= 0, joint_steps, np.asarray(nsteps)[:, 0]).astype(int)
     if throw and np.any(result[real] != 0):
         bad = np.flatnonzero(real & (result != 0))
         raise RuntimeError(
@@ -1511,6 +1525,106 @@ def _duplicates(best: np.ndarray, real: np.ndarray, dr: float) -> np.ndarray:
         near[i] = False
         keep &= ~(near & (best[:, 2] <= best[i, 2]))
     return keep
+
+
+@eqx.filter_jit
+def _joint_fits(problem, rows, at, starts, win_f, win_b, data, weight, max_steps, tol):
+    """LM on each pair's 8 parameters at once, over both windows: ``rows`` (pairs, 2,
+    NEIGHBOURS, 3) each window's targets, its own first, ``at`` (pairs, 2) where the other
+    member sits in each window's rows, ``starts`` (pairs, 8)."""
+    solver = _solver(*tol)
+    nb = jnp.arange(rows.shape[2])
+
+    def residuals(free, args):
+        th, k, f, b, d, w = args
+        own, other = (free[:4], free[4:]), (free[4:], free[:4])
+        return jnp.concatenate(
+            [
+                problem.residuals(
+                    own[i], (th[i].at[k[i]].set(other[i][:3]), 0, f[i], b[i], nb, d[i], w[i])
+                )
+                for i in range(2)
+            ]
+        )
+
+    def solve(x):
+        start, args = x[0], x[1:]
+        sol = optx.least_squares(
+            residuals, solver, start, args=args, max_steps=max_steps, throw=False
+        )
+        r, r0 = residuals(sol.value, args), residuals(start, args)
+        return (
+            sol.value,
+            jnp.sum(r * r),
+            jnp.sum(r0 * r0),
+            sol.result._value.astype(jnp.int32),
+            sol.stats["num_steps"].astype(jnp.int32),
+        )
+
+    return jax.lax.map(solve, (starts, rows, at, win_f, win_b, data, weight))
+
+
+def _joint_pairs(problem, value, real, windows, sep, steps):
+    """Targets in each other's window (within ``sep``) solved as pairs, both at once.
+
+    The block solves (each target with its neighbours held) zig-zag along the valley of two
+    targets inside one beam: two -5 dBsm points at 8.1 m, 15 and 33 deg were fitted at 4.6 and
+    25.9 deg, and eight more block passes moved the first 2.8, 6.2, 4.0, 6.7 ... 7.3 deg. Each
+    pair (the closest first, a target in one pair) gets one LM over both windows from the block
+    solution, kept where it lowers their chi-square. Returns the values, and per target the
+    result code and steps of its joint solve (-1 where there was none)."""
+    win_f, win_b, win_n, wdata, weight = windows
+    max_steps, tol = steps
+    value = value.copy()
+    size = real.size
+    code, nsteps = np.full(size, -1), np.full(size, -1)
+    dist = np.hypot(
+        (value[:, None, 0] - value[None, :, 0]) / sep[0],
+        (value[:, None, 1] - value[None, :, 1]) / sep[1],
+    )
+    near = (
+        real[:, None]
+        & real[None, :]
+        & (np.abs(value[:, None, 0] - value[None, :, 0]) < sep[0])
+        & (np.abs(value[:, None, 1] - value[None, :, 1]) < sep[1])
+    )
+    nbs = np.asarray(win_n)
+    pairs, used = [], np.zeros(size, dtype=bool)
+    first, second = np.nonzero(np.triu(near, 1))
+    cand = [(dist[a, b], int(a), int(b)) for a, b in zip(first, second, strict=True)]
+    for _, a, b in sorted(cand):
+        if used[a] or used[b] or b not in nbs[a] or a not in nbs[b]:
+            continue
+        used[a] = used[b] = True
+        pairs.append((a, b))
+    if not pairs:
+        return value, code, nsteps
+    slots = 1 << math.ceil(math.log2(len(pairs)))
+    take = np.array(pairs + [pairs[0]] * (slots - len(pairs)))  # (slots, 2)
+    nb = np.pad(nbs[take], ((0, 0), (0, 0), (0, NEIGHBOURS - nbs.shape[1])), constant_values=size)
+    rows = np.concatenate([value[:, :3], _pad(np.zeros((0, 3)), 1)])[nb]
+    # where the other member sits in each window's rows
+    at = np.stack(
+        [np.argmax(nb[:, 0] == take[:, 1:2], axis=1), np.argmax(nb[:, 1] == take[:, :1], axis=1)],
+        axis=1,
+    )
+    dtype = jnp.asarray(value).dtype  # the run's float (float32 unless x64)
+    out = _joint_fits(
+        problem,
+        jnp.asarray(rows, dtype=dtype),
+        jnp.asarray(at),
+        jnp.asarray(value[take].reshape(slots, 2 * PARAMS), dtype=dtype),
+        *_taken(take, win_f, win_b, wdata, weight),
+        max_steps,
+        tol,
+    )
+    sol, chi2, chi2_0, res, st = (np.asarray(x)[: len(pairs)] for x in out)
+    for p, (a, b) in enumerate(pairs):
+        if chi2[p] < chi2_0[p]:
+            value[a], value[b] = sol[p, :PARAMS], sol[p, PARAMS:]
+            code[a] = code[b] = res[p]
+            nsteps[a] = nsteps[b] = st[p]
+    return value, code, nsteps
 
 
 @eqx.filter_jit

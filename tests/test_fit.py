@@ -180,6 +180,25 @@ def test_a_second_solve_on_one_target_is_absorbed_and_a_real_neighbour_stays():
         assert np.min(np.hypot(got[:, 0] - r, (got[:, 1] - a) / 10.0)) < 0.2
 
 
+def test_two_targets_inside_one_beam_are_solved_as_a_pair():
+    """Two -5 dBsm points at one range 18 deg apart, inside the 44-deg beam: solved each with
+    the other held, they ended at 4.6 and 25.9 deg (10.4 and 7.1 off), and more such passes
+    zig-zag towards the truth a degree or two at a time. One solve of both at once, over both
+    windows, brings them to the truth."""
+    ds, radar = model_map(seed=11)
+    truth = np.concatenate([TRUTH, [[8.1, 33.0, -5.0]]])
+    targets = expected.MapTargets(range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2])
+    ds2 = expected.sample_map(radar, targets, jax.random.key(12))
+    starts = pd.DataFrame(to_labels(ds2, truth[:, :2]), columns=["range_m", "angle_deg"])
+    sol = fit.fit_map(ds2, starts, radar=radar)
+    assert sol.count == 5 and sol.fit_ok.all()
+    got = np.stack([sol.range_m, sol.angle_deg], 1)
+    for r, a, _ in truth:
+        err = np.hypot(got[:, 0] - r, (got[:, 1] - a) / 10.0)
+        j = int(np.argmin(err))
+        assert abs(got[j, 0] - r) < 0.05 and abs(got[j, 1] - a) < 3.0, (r, a, got[j])
+
+
 def test_correlated_residuals_widen_the_covariance_by_their_correlation_area():
     """Noise averaged over 3 neighbouring frames (its SD kept): 1 + 2 (2/3 + 1/3) = 3 frames
     make one independent sample, so the fit must find a correlation area near 3 and widen the

@@ -1565,7 +1565,8 @@ def _joint_fits(problem, rows, at, starts, win_f, win_b, data, weight, max_steps
 
 
 def _joint_pairs(problem, value, real, windows, sep, steps):
-    """Targets in each other's window (within ``sep``) solved as pairs, both at once.
+    """Targets within ``sep`` (range m, angle deg: fit_map passes ``window_m`` and
+    ``2 window_deg``, windows that share pixels) solved as pairs, both at once.
 
     The block solves (each target with its neighbours held) zig-zag along the valley of two
     targets inside one beam: two -5 dBsm points at 8.1 m, 15 and 33 deg were fitted at 4.6 and

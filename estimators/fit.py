@@ -588,11 +588,7 @@ def _local_fits(
     pairs = t.size
     slots = max(PAIR_SLOTS, 1 << math.ceil(math.log2(max(pairs, 1))))
     take = np.concatenate([t, np.full(slots - pairs, t[0])])
-    nb = np.asarray(win_n)[take]
-    size = theta.shape[0]
-    nb = np.pad(nb, ((0, 0), (0, NEIGHBOURS - nb.shape[1])), constant_values=size)
-    dead = _pad(np.zeros((0, 3)), 1)  # one row without power, the neighbours' padding
-    rows = np.concatenate([np.asarray(theta), dead])[nb]
+    _, rows = _rows(theta, win_n, take)
     flat = np.asarray(starts).reshape(pairs, starts.shape[2])
     flat = np.concatenate([flat, np.repeat(flat[:1], slots - pairs, axis=0)])
     mask = np.concatenate([np.asarray(live).reshape(pairs), np.zeros(slots - pairs, bool)])
@@ -607,6 +603,17 @@ def _local_fits(
         tol,
     )
     return tuple(np.asarray(x)[:pairs].reshape(n, s, *x.shape[1:]) for x in out)
+
+
+def _rows(theta, win_n, take: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbour lists of windows ``take`` padded to :data:`NEIGHBOURS` (the padding
+    points at one row without power, after the last target), and the targets' rows
+    ``theta`` (targets, 3) gathered by them."""
+    nb = np.asarray(win_n)[take]
+    pad = [(0, 0)] * (nb.ndim - 1) + [(0, NEIGHBOURS - nb.shape[-1])]
+    nb = np.pad(nb, pad, constant_values=np.asarray(theta).shape[0])
+    dead = _pad(np.zeros((0, 3)), 1)
+    return nb, np.concatenate([np.asarray(theta), dead])[nb]
 
 
 def _taken(
@@ -1527,6 +1534,19 @@ def _duplicates(best: np.ndarray, real: np.ndarray, dr: float) -> np.ndarray:
     return keep
 
 
+def _near(value: np.ndarray, real: np.ndarray, sep) -> np.ndarray:
+    """Which two real targets lie within ``sep`` (range m, angle deg) of each other (not
+    each of itself)."""
+    near = (
+        real[:, None]
+        & real[None, :]
+        & (np.abs(value[:, None, 0] - value[None, :, 0]) < sep[0])
+        & (np.abs(value[:, None, 1] - value[None, :, 1]) < sep[1])
+    )
+    np.fill_diagonal(near, False)
+    return near
+
+
 @eqx.filter_jit
 def _joint_fits(problem, rows, at, starts, win_f, win_b, data, weight, max_steps, tol):
     """LM on each pair's 8 parameters at once, over both windows: ``rows`` (pairs, 2,
@@ -1583,12 +1603,7 @@ def _joint_pairs(problem, value, real, windows, sep, steps):
         (value[:, None, 0] - value[None, :, 0]) / sep[0],
         (value[:, None, 1] - value[None, :, 1]) / sep[1],
     )
-    near = (
-        real[:, None]
-        & real[None, :]
-        & (np.abs(value[:, None, 0] - value[None, :, 0]) < sep[0])
-        & (np.abs(value[:, None, 1] - value[None, :, 1]) < sep[1])
-    )
+    near = _near(value, real, sep)
     nbs = np.asarray(win_n)
     pairs, used = [], np.zeros(size, dtype=bool)
     first, second = np.nonzero(np.triu(near, 1))
@@ -1602,8 +1617,7 @@ def _joint_pairs(problem, value, real, windows, sep, steps):
         return value, code, nsteps
     slots = 1 << math.ceil(math.log2(len(pairs)))
     take = np.array(pairs + [pairs[0]] * (slots - len(pairs)))  # (slots, 2)
-    nb = np.pad(nbs[take], ((0, 0), (0, 0), (0, NEIGHBOURS - nbs.shape[1])), constant_values=size)
-    rows = np.concatenate([value[:, :3], _pad(np.zeros((0, 3)), 1)])[nb]
+    nb, rows = _rows(value[:, :3], win_n, take)
     # where the other member sits in each window's rows
     at = np.stack(
         [np.argmax(nb[:, 0] == take[:, 1:2], axis=1), np.argmax(nb[:, 1] == take[:, :1], axis=1)],
@@ -1674,13 +1688,7 @@ def _absorbed(
         for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
     )
     delta = np.where(real, (without - with_t) / area, np.inf)
-    near = (
-        real[:, None]
-        & real[None, :]
-        & (np.abs(value[:, None, 0] - value[None, :, 0]) < sep[0])
-        & (np.abs(value[:, None, 1] - value[None, :, 1]) < sep[1])
-    )
-    np.fill_diagonal(near, False)
+    near = _near(value, real, sep)
     stronger = near & (delta[None, :] > delta[:, None])
     untested = real & stronger.any(axis=1)
     gone = np.zeros(real.shape, dtype=bool)

@@ -47,11 +47,10 @@ The steps:
    ``(J^T J)^-1`` come from this solve (for two targets within ``window_m`` in range and
    ``2 window_deg`` in angle, one solve of both at once over both windows, :func:`_joint_pairs`:
    the block solves zig-zag along the valley of two targets in one beam); then the weaker of
-   two targets in each other's window
-   is tested with its neighbours refitted without it (:func:`_absorbed`): where they explain
-   its window to within ``min_delta_chi2`` times the correlation area it is dropped and step
-   5 runs again (two solves on one body: on Table 2's fit the false alarms fell from 17 to
-   11, no target lost);
+   two targets in each other's window is tested with its neighbours refitted without it
+   (:func:`_absorbed`): where they explain its window to within ``min_delta_chi2`` times the
+   correlation area it is dropped and step 5 runs again (two solves on one body: on Table
+   2's fit the false alarms fell from 17 to 11, no target lost);
 6. the covariance scaled by the window's residual correlation area (:func:`correlation_area`):
    the weights whiten each pixel, but the model mismatch (clutter, a person's several
    scatterers, a car's extent) is structured, spread over a target's response, so neighbouring
@@ -1187,11 +1186,14 @@ def fit_map(
         )
         th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
         area = _areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
+        chi2 = _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
+        with_t, without = (np.asarray(x) for x in chi2)
         gone = _absorbed(
             problem,
             value,
             real,
             area,
+            (with_t, without),
             windows,
             min_delta=min_delta_chi2,
             sep=(window_m, window_deg),
@@ -1212,7 +1214,6 @@ def fit_map(
             f"the fit of target(s) {bad.tolist()} did not succeed: "
             + ", ".join(RESULT_NAMES[result[i]] for i in bad)
         )
-    th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
     jtj, meat = (
         np.asarray(x, dtype=np.float64)
         for x in _local_bread_meat(
@@ -1229,9 +1230,7 @@ def fit_map(
             cov[i] = sandwich * area[i]
         except np.linalg.LinAlgError:
             result[i] = RESULT_NAMES.index("singular")
-    with_t, without = (
-        np.asarray(x) for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
-    )
+    # with_t, without: each window's chi-square with and without its target, from 5b's last pass
     live = np.asarray(weight).reshape(size, -1) > 0
     dof_t = np.maximum(live.sum(axis=1) - PARAMS, 1)
     chi2_dof = with_t / dof_t
@@ -1660,6 +1659,7 @@ def _absorbed(
     value,
     real,
     area,
+    chi2,
     windows,
     *,
     min_delta,
@@ -1678,15 +1678,13 @@ def _absorbed(
     refitted, as stepwise regression tests a term; the neighbour is fitted in its own window,
     not in this one, so the rise is if anything too large and a real second target stays.
     Targets whose tests could touch (neighbours of neighbours) are tested in separate
-    batches, the weakest first. ``windows``: the windows' frames, bins, neighbours, data and
-    weights; ``steps``: the solves' step limit and tolerances. Returns the targets to drop."""
+    batches, the weakest first. ``chi2``: each window's chi-square with and without its
+    target at ``value`` (:func:`_chi2_without`); ``windows``: the windows' frames, bins,
+    neighbours, data and weights; ``steps``: the solves' step limit and tolerances. Returns
+    the targets to drop."""
     win_f, win_b, win_n, wdata, weight = windows
-    max_steps, tol = steps
-    th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
-    with_t, without = (
-        np.asarray(x, dtype=float)
-        for x in _chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
-    )
+    with_t, without = (np.asarray(x, dtype=float) for x in chi2)
+    dtype = jnp.asarray(value).dtype  # the run's float (float32 unless x64)
     delta = np.where(real, (without - with_t) / area, np.inf)
     near = _near(value, real, sep)
     stronger = near & (delta[None, :] > delta[:, None])
@@ -1720,8 +1718,8 @@ def _absorbed(
         chi2 = np.asarray(
             _chi2_cross(
                 problem,
-                jnp.asarray(theta[:, :3], th.dtype),
-                jnp.asarray(theta[:, 3], lf.dtype),
+                jnp.asarray(theta[:, :3], dtype),
+                jnp.asarray(theta[:, 3], dtype),
                 jnp.asarray(cross),
                 win_f,
                 win_b,

@@ -134,11 +134,13 @@ def _final_state(ds, radar, sol, kept):
     )
     th, lf = jnp.asarray(value[:, :3]), jnp.asarray(value[:, 3])
     area = fit._areas(problem, th, lf, win_f, win_b, win_n, wdata, weight, real)
+    chi2 = fit._chi2_without(problem, th, lf, win_f, win_b, win_n, wdata, weight)
     gone = fit._absorbed(
         problem,
         value,
         real,
         area,
+        chi2,
         (win_f, win_b, win_n, wdata, weight),
         min_delta=25.0,
         sep=(0.8, 20.0),

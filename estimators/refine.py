@@ -16,6 +16,13 @@ is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about i
 a bound, not an estimate, and ``fit_ok`` is False. A posterior's ``chain_ok`` is False where
 its chain stopped under 50 autocorrelation times (:func:`estimators.posterior.run_emcee`):
 its intervals are rough.
+
+``focus`` is the fit with each azimuth then focused on the map's complex profiles by the rotor
+arm's synthetic aperture (:mod:`estimators.focus`; the map must carry ``profile``). Where the
+focus is good (``focus_ok``) it replaces the fit's azimuth, SD and interval (with a glint prior,
+the classic glint of the body's lateral spread over its range, since the focus models the arm's
+phase turn); elsewhere the fit's stay. ``angle_fit_deg`` keeps the fit's azimuth, and
+``focus_deflection`` the focus's deflection.
 """
 
 from __future__ import annotations
@@ -48,6 +55,8 @@ REFINED_COLUMNS = [
     "fit_ok",
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
+METHODS = ("fit", "posterior", "focus")
+FOCUS_ADDED = ["angle_fit_deg", "focus_deflection", "focus_ok"]
 
 
 def detect_refined(
@@ -72,10 +81,15 @@ def detect_refined(
     ``leakage``: how an echo and the leakage's side lobe add (:func:`estimators.fit.fit_map`).
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``,
-    ``ess`` and ``chain_ok``); a map without targets gives an empty table.
+    ``ess`` and ``chain_ok``; focus runs ``angle_fit_deg``, ``focus_deflection`` and
+    ``focus_ok``); a map without targets gives an empty table.
     """
-    if method not in ("fit", "posterior"):
-        raise ValueError(f"method is {method!r}, expected 'fit' or 'posterior'")
+    if method not in METHODS:
+        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
+    if method == "focus":
+        from rotsim.dataset import profiles
+
+        profiles(ds)  # a map without them is refused before the fit's minutes
     if glint is not None and not isinstance(glint, Spread):
         raise TypeError(f"glint is a {type(glint).__name__}, expected rotsim.glint.Spread or None")
     sol = fit_map(ds, detections, radar=radar, background=background, leakage=leakage)
@@ -101,6 +115,8 @@ def detect_refined(
         },
         columns=REFINED_COLUMNS,
     )
+    if method == "focus":
+        return _focused(_with_glint(out, ds, radar, glint), ds, radar, background, glint)
     if method == "fit" or sol.count == 0:
         return _with_glint(out, ds, radar, glint)
     from estimators.posterior import sample_posterior
@@ -147,6 +163,46 @@ def _with_glint(
         h = glintmod.interval_halfwidth(sd, scales[q], beam_sigma=widths[q])
         out[f"{q}_lo"], out[f"{q}_hi"] = mid - h, mid + h
         out[f"{q}_glint_{unit}"] = scales[q]
+    return out
+
+
+def _focused(
+    out: pd.DataFrame,
+    ds: xr.Dataset,
+    radar: Radar | None,
+    background: xr.Dataset | None,
+    glint: Spread | None,
+) -> pd.DataFrame:
+    """The fit's table with its azimuths focused where the focus is good (module docstring)."""
+    from estimators.focus import focus_detections
+
+    out = out.copy()
+    out["angle_fit_deg"] = out["angle_deg"]
+    if len(out) == 0:
+        out["focus_deflection"] = pd.Series(dtype=float)
+        out["focus_ok"] = pd.Series(dtype=bool)
+        return out
+    radar = map_radar(ds, radar)
+    f = focus_detections(ds, out, radar=radar, background=background)
+    ok = f["focus_ok"].to_numpy(bool)
+    sd = f["angle_sd"].to_numpy(float)
+    if glint is None:
+        scale = np.zeros(len(out))
+    else:
+        rng = out["range_m"].to_numpy(float)
+        rng = np.where(np.isfinite(rng) & (rng > 0.0), rng, np.nan)
+        # the classic glint: the focus undoes the arm's phase turn, not the body's extent
+        scale = np.degrees(glint.lateral_m / rng)
+    half = glintmod.interval_halfwidth(np.where(ok, sd, 0.0), np.where(ok, scale, 0.0))
+    a = f["angle_deg"].to_numpy(float)
+    out["angle_deg"] = np.where(ok, a, out["angle_deg"])
+    out["angle_sd"] = np.where(ok, sd, out["angle_sd"])
+    out["angle_lo"] = np.where(ok, a - half, out["angle_lo"])
+    out["angle_hi"] = np.where(ok, a + half, out["angle_hi"])
+    if glint is not None:
+        out["angle_glint_deg"] = np.where(ok, scale, out["angle_glint_deg"])
+    out["focus_deflection"] = f["focus_deflection"].to_numpy(float)
+    out["focus_ok"] = ok
     return out
 
 

@@ -85,7 +85,8 @@ TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
 # the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
 DETECT_Z = 5.0
-METHODS = ("morph", "cfar", "matched", "fit", "posterior")
+METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus")
+REFINED = ("fit", "posterior", "focus")  # the methods of estimators.refine
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
 # a car's dominant face lies about 2 m before its footprint centre)
@@ -104,6 +105,8 @@ UNCERTAINTY_COLUMNS = (
     "fit_ok",
     "tau",
     "chain_ok",
+    "angle_fit_deg",
+    "focus_ok",
 )
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
@@ -119,8 +122,9 @@ def case_scene(case: str, *, text_car: bool = False, frames: int | None = None) 
     return parse_scene(data, source=f"table2:{case}")
 
 
-def simulate_case(scene: Scene, key: jax.Array, *, empty: bool = False):
-    """The case's map; ``empty``: the same site without its targets, with fresh noise."""
+def simulate_case(scene: Scene, key: jax.Array, *, empty: bool = False, profiles: bool = False):
+    """The case's map; ``empty``: the same site without its targets, with fresh noise;
+    ``profiles``: with its complex range profiles (for the focus)."""
     cfg = scene.radar.config
     scat = scene_scatterers(list(scene.targets))
     if empty:
@@ -128,7 +132,7 @@ def simulate_case(scene: Scene, key: jax.Array, *, empty: bool = False):
         sweep = signal.simulate(scene.radar, signal.silenced(scat), key, noise_key=noise)
     else:
         sweep = signal.simulate(scene.radar, scat, key)
-    return maps.range_angle_map(sweep, cfg, mode="reference")
+    return maps.range_angle_map(sweep, cfg, mode="reference", profiles=profiles)
 
 
 def estimate(
@@ -154,14 +158,14 @@ def estimate(
         from estimators.matched import detect_matched
 
         return detect_matched(ds, background=background)
-    if method in ("fit", "posterior"):
+    if method in REFINED:
         from estimators.refine import detect_refined
 
         return detect_refined(
             ds, method=method, key=key, background=background, glint=glint, leakage=leakage
         )
     if glint is not None:
-        raise ValueError(f"--glint is for the fit and the posterior, not {method}")
+        raise ValueError(f"--glint is for the fit, the posterior and the focus, not {method}")
     if background is not None:
         raise ValueError("the morphological method has no background step: drop --background")
     from estimators.morph import detect_image, detect_map
@@ -201,8 +205,9 @@ def score_case(
     """
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
-    ds = simulate_case(scene, key)
-    empty = simulate_case(scene, key, empty=True) if background else None
+    focus = method == "focus"
+    ds = simulate_case(scene, key, profiles=focus)
+    empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
     with tempfile.TemporaryDirectory() as tmp:
         det = estimate(
             ds,
@@ -310,16 +315,16 @@ def run(
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if source not in ("figure", "map"):
         raise ValueError(f"input is {source!r}, expected 'figure' or 'map'")
-    if method in ("matched", "fit", "posterior") and source != "map":
+    if method in ("matched", *REFINED) and source != "map":
         raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
     if background and method == "morph":
         raise ValueError("--background: the morphological method has no background step")
-    if glint is not None and method not in ("fit", "posterior"):
-        raise ValueError(f"--glint is for the fit and the posterior, not {method}")
+    if glint is not None and method not in REFINED:
+        raise ValueError(f"--glint is for the fit, the posterior and the focus, not {method}")
     if leakage not in LEAKAGE:
         raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
-    if leakage != "power" and method not in ("fit", "posterior"):
-        raise ValueError(f"--leakage is for the fit and the posterior, not {method}")
+    if leakage != "power" and method not in REFINED:
+        raise ValueError(f"--leakage is for the fit, the posterior and the focus, not {method}")
     if match not in MATCH:
         raise ValueError(f"match is {match!r}, expected one of {MATCH}")
     all_cases = list(table2())

@@ -1,9 +1,9 @@
 """``rotsim`` command line: a thin layer over the functions a notebook calls.
 
     rotsim simulate SCENE --out DIR [--frames N] [--seed S] [--mode reference|calibrated] [--db]
-                    [--no-bin]
+                    [--no-bin] [--profiles]
     rotsim process CAPTURE.bin [CAPTURE_1.bin ...] --out map.nc [--frames N] [--mode ...]
-                    [--layout 4lane|2lane] [--config FILE.toml] [--db]
+                    [--layout 4lane|2lane] [--config FILE.toml] [--db] [--profiles]
     rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
 
 Errors in the input are reported in one line naming the problem (exit status 2), never as a
@@ -46,6 +46,11 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--mode", choices=("reference", "calibrated", "magnitude"), default="reference")
     s.add_argument("--db", action="store_true", help="store the map in dB")
     s.add_argument("--no-bin", action="store_true", help="do not write adc_data.bin")
+    s.add_argument(
+        "--profiles",
+        action="store_true",
+        help="map.nc also keeps each frame's complex range profile (for --method focus)",
+    )
     s.add_argument("--chunk", type=_positive, default=25, help="frames per chunk (memory)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -83,16 +88,23 @@ def _parser() -> argparse.ArgumentParser:
         help="TOML with a [radar] table (or plain fields); with --setup, what it lacks (rotor)",
     )
     c.add_argument("--db", action="store_true", help="store the map in dB")
+    c.add_argument(
+        "--profiles",
+        action="store_true",
+        help="keep each frame's complex range profile in the map (for --method focus)",
+    )
     c.add_argument("--chunk", type=_positive, default=25, help="frames per chunk (memory)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     e = sub.add_parser("estimate", help="detect targets on a map.nc or a figure image")
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
     e.add_argument(
         "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior"),
+        choices=("morph", "cfar", "matched", "fit", "posterior", "focus"),
         default="morph",
         help="matched: the beam-matched filter (maps only); fit/posterior refine the "
-        "detections: the physics model on maps, the local model (estimators.local_fit) on images",
+        "detections: the physics model on maps, the local model (estimators.local_fit) on "
+        "images; focus: the fit, its azimuths focused by the rotor arm's synthetic aperture "
+        "(maps with complex profiles)",
     )
     e.add_argument("--out", required=True, type=Path, help="detections.csv (a PNG goes beside it)")
     e.add_argument(
@@ -135,7 +147,9 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
     t.add_argument(
-        "--method", choices=("morph", "cfar", "matched", "fit", "posterior"), default="morph"
+        "--method",
+        choices=("morph", "cfar", "matched", "fit", "posterior", "focus"),
+        default="morph",
     )
     t.add_argument(
         "--input",
@@ -321,6 +335,7 @@ def _simulate(args: argparse.Namespace) -> int:
         write_bin=not args.no_bin,
         chunk=args.chunk,
         progress=not args.quiet,
+        profiles=args.profiles,
     )
     for name, path in paths.items():
         print(f"{name}: {path}")
@@ -366,6 +381,7 @@ def _process(args: argparse.Namespace) -> int:
         frames=args.frames,
         chunk=args.chunk,
         progress=not args.quiet,
+        profiles=args.profiles,
     )
     save_map(ds, args.out)
     print(f"map: {args.out}")
@@ -394,6 +410,7 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
         progress=not args.quiet,
         packets=args.packets,
         packet_bytes=args.packet_bytes or PACKET_BYTES,
+        profiles=args.profiles,
     )
     save_map(ds, args.out)
     packets = json.loads(ds.attrs["config"]).get("packets")

@@ -4,6 +4,14 @@ A map has the data variable ``intensity`` over dims (``rx``, ``angle``, ``range`
 ``angle_deg(angle)`` and ``range_m(range)``, and attributes ``mode``, ``quantity``, ``db`` (0 or 1)
 and ``config`` (JSON text). Simulated maps, maps processed from captures and maps recovered from
 figure images all come out of :func:`make_map`, so an estimator never knows where its map came from.
+
+A map made from IF samples (a simulation or a DCA1000 capture) may also carry the complex range
+profiles the magnitudes came from (:func:`with_profiles`): ``profile`` over dims (``rx``,
+``frame``, ``bin``, ``part``), the chirp mean of each frame's windowed range spectrum (real and
+imaginary parts, ADC counts, the window's coherent gain removed), with coordinates
+``frame_deg(frame)`` (the boresight at the middle of each frame's chirps, physical) and
+``bin_m(bin)`` (each bin's true range). Their phase across frames holds the rotor arm's
+synthetic aperture (:mod:`estimators.focus`); a figure's pixels have no phase.
 """
 
 from __future__ import annotations
@@ -84,6 +92,58 @@ def check_map(ds: object, name: str = "map") -> xr.Dataset:
         if attr not in ds.attrs:
             raise ValueError(f"{name} has no attribute {attr!r}")
     return ds
+
+
+def with_profiles(
+    ds: xr.Dataset,
+    profiles: np.ndarray,
+    frame_deg: np.ndarray,
+    bin_m: np.ndarray,
+    *,
+    window: str,
+) -> xr.Dataset:
+    """``ds`` with the complex range profiles ``profiles`` (rx, frame, bin) attached."""
+    z = np.asarray(profiles)
+    if z.ndim != 3 or not np.iscomplexobj(z):
+        raise ValueError(
+            f"profiles have shape {z.shape} and dtype {z.dtype}: expected complex (rx, frame, bin)"
+        )
+    if z.shape[0] != ds.sizes["rx"]:
+        raise ValueError(f"profiles have {z.shape[0]} receivers, the map {ds.sizes['rx']}")
+    frame_deg = np.asarray(frame_deg, dtype=np.float64)
+    bin_m = np.asarray(bin_m, dtype=np.float64)
+    if frame_deg.shape != (z.shape[1],) or bin_m.shape != (z.shape[2],):
+        raise ValueError(
+            f"frame_deg has shape {frame_deg.shape} and bin_m {bin_m.shape}: expected "
+            f"({z.shape[1]},) and ({z.shape[2]},) to match the profiles"
+        )
+    parts = np.stack([np.real(z), np.imag(z)], axis=-1).astype(np.float32)
+    out = ds.assign(profile=(("rx", "frame", "bin", "part"), parts))
+    out = out.assign_coords(
+        frame_deg=("frame", frame_deg), bin_m=("bin", bin_m), part=["real", "imag"]
+    )
+    units = "ADC counts (chirp mean, window gain removed)"
+    out["profile"].attrs = {"window": window, "units": units}
+    return out
+
+
+def profiles(ds: xr.Dataset, name: str = "map") -> np.ndarray:
+    """The complex range profiles (rx, frame, bin) a map carries, or a clear error."""
+    if "profile" not in ds:
+        raise ValueError(
+            f"{name} has no complex range profiles: focusing needs the IF's phase (a map made "
+            "from a DCA1000 capture or a simulation with profiles=True; a figure has none)"
+        )
+    p = ds["profile"]
+    if p.dims != ("rx", "frame", "bin", "part") or p.sizes["part"] != 2:
+        raise ValueError(
+            f"{name}.profile has dims {p.dims}, expected ('rx', 'frame', 'bin', 'part')"
+        )
+    for coord in ("frame_deg", "bin_m"):
+        if coord not in ds.coords:
+            raise ValueError(f"{name} has no coordinate {coord!r} for its profiles")
+    v = np.asarray(p.values, dtype=np.float64)
+    return v[..., 0] + 1j * v[..., 1]
 
 
 def save_map(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:

@@ -28,7 +28,7 @@ from jaxtyping import Array, Complex, Float
 from rotsim import config as cfgmod
 from rotsim import geometry
 from rotsim.config import RadarConfig
-from rotsim.dataset import make_map
+from rotsim.dataset import make_map, with_profiles
 
 MODES = ("reference", "calibrated", "magnitude")
 WINDOWS = ("hann", "hamming", "blackman", "rect")
@@ -83,6 +83,17 @@ def calibrated_frames(
     return jnp.mean(spec.real**2 + spec.imag**2, axis=1)
 
 
+@jax.jit
+def coherent_frames(
+    x: Complex[Array, "n chirps rx samples"], win: Float[Array, " samples"]
+) -> Complex[Array, "n rx samples"]:
+    """Chirp mean of each frame's windowed range spectrum, normalised so that a tone of
+    amplitude A gives A: the phase the magnitudes drop, which the rotor arm turns from frame
+    to frame (:mod:`estimators.focus`). Bin k is true range ``k x range_bin``."""
+    spec = jnp.fft.fft(x * win, axis=-1) / jnp.sum(win)
+    return jnp.mean(spec, axis=1)
+
+
 def reference_axes(cfg: RadarConfig, keep: int = REFERENCE_KEEP) -> tuple[np.ndarray, np.ndarray]:
     """The authors' axes: ``linspace(0, 50, samples)[:keep]`` m and ``k FoV / N`` deg, k = 1..N."""
     rng = np.linspace(0.0, REFERENCE_AXIS_M, cfg.samples)[:keep]
@@ -125,6 +136,7 @@ class MapAccumulator:
         mode: str = "reference",
         window_name: str = "hann",
         frames: int | None = None,
+        profiles: bool = False,
     ):
         if mode not in MODES:
             raise ValueError(f"mode is {mode!r}, expected one of {MODES}")
@@ -135,6 +147,12 @@ class MapAccumulator:
         self._win = jnp.asarray(window(window_name, cfg.samples), dtype=jnp.float32)
         self._out = np.zeros((self.total, cfg.rx, cfg.samples), dtype=np.float64)
         self._done = np.zeros(self.total, dtype=bool)
+        # the complex profiles (Hann-windowed whatever the mode: the phase is what they are for)
+        self._hann = jnp.asarray(window("hann", cfg.samples), dtype=jnp.float32)
+        self._keep = min(REFERENCE_KEEP, cfg.samples) if mode != "calibrated" else cfg.samples
+        self._prof = (
+            np.zeros((self.total, cfg.rx, self._keep), dtype=np.complex64) if profiles else None
+        )
 
     def add(self, start: int, x: np.ndarray | Array) -> None:
         """Add the frames ``start .. start + len(x)`` (IF of shape (n, chirps, rx, samples))."""
@@ -155,6 +173,9 @@ class MapAccumulator:
         else:
             prof = reference_frames(xx)
         self._out[start : start + n] = np.asarray(prof, dtype=np.float64)
+        if self._prof is not None:
+            z = coherent_frames(xx, self._hann)
+            self._prof[start : start + n] = np.asarray(z)[:, :, : self._keep]
         self._done[start : start + n] = True
 
     def add_words(self, start: int, words: np.ndarray, layout: str) -> None:
@@ -196,7 +217,7 @@ class MapAccumulator:
             else ("ADC counts x samples (|FFT|)" if self.mode == "magnitude" else "1"),
         }
         attrs.update(extra_attrs or {})
-        return make_map(
+        ds = make_map(
             np.transpose(values, (1, 0, 2)),
             ang[: self.total],
             rng,
@@ -204,6 +225,17 @@ class MapAccumulator:
             quantity=quantity,
             db=db,
             config=attrs,
+        )
+        if self._prof is None:
+            return ds
+        bins = np.arange(self._keep) * float(cfgmod.range_bin(cfg))
+        frame_deg = np.asarray(geometry.frame_centre_boresight_deg(cfg), dtype=np.float64)
+        return with_profiles(
+            ds,
+            np.transpose(self._prof, (1, 0, 2)),
+            frame_deg[: self.total],
+            bins,
+            window="hann",
         )
 
 
@@ -216,6 +248,7 @@ def range_angle_map(
     window_name: str = "hann",
     frames: int | None = None,
     extra_attrs: dict | None = None,
+    profiles: bool = False,
 ) -> xr.Dataset:
     """Turn a stream of IF chunks ``(start_frame, (n, chirps, rx, samples))`` into a map.
 
@@ -235,11 +268,16 @@ def range_angle_map(
         Window of the ``calibrated`` mode.
     frames : int, optional
         Number of frames expected (default ``cfg.frames``); a stream that ends early is an error.
+    profiles : bool
+        Also keep each frame's complex range profile (:func:`coherent_frames`, Hann window) as
+        the map's ``profile`` (:func:`rotsim.dataset.with_profiles`), for
+        :mod:`estimators.focus`.
 
     Returns
     -------
     xarray.Dataset
-        ``intensity`` over (rx, angle, range) with ``angle_deg`` and ``range_m``.
+        ``intensity`` over (rx, angle, range) with ``angle_deg`` and ``range_m`` (and
+        ``profile`` over (rx, frame, bin, part) with ``profiles``).
 
     Examples
     --------
@@ -251,7 +289,7 @@ def range_angle_map(
     >>> float(ds.intensity[0, 0, 0])  # a DC tone of amplitude 1 peaks at 1 in bin 0
     1.0
     """
-    acc = MapAccumulator(cfg, mode=mode, window_name=window_name, frames=frames)
+    acc = MapAccumulator(cfg, mode=mode, window_name=window_name, frames=frames, profiles=profiles)
     for start, x in chunks:
         acc.add(start, x)
     return acc.finish(db=db, extra_attrs=extra_attrs)

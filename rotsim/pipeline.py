@@ -71,17 +71,19 @@ def simulate_scene(
     chunk: int = 25,
     layout: dca1000.Layout = "4lane",
     progress: bool = False,
+    profiles: bool = False,
 ) -> dict[str, Path]:
     """Simulate a scene's sweep and write adc_data.bin, map.nc, scene.toml and map.png.
 
     The IF is streamed chunk by chunk into the capture file and the map, so memory stays bounded.
+    ``profiles``: map.nc also keeps each frame's complex range profile (for the focus).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     radar = scene.radar
     cfg = radar.config
     scat = scene_scatterers(list(scene.targets))
-    acc = maps.MapAccumulator(cfg, mode=mode)
+    acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
     bar = _progress(cfg.frames, progress, "simulate")
 
     def stream() -> Iterator[np.ndarray]:
@@ -130,8 +132,10 @@ def process_capture(
     frames: int | None = None,
     chunk: int = 25,
     progress: bool = False,
+    profiles: bool = False,
 ) -> xr.Dataset:
-    """Read a DCA1000 capture by memory map in chunks of frames and make its map."""
+    """Read a DCA1000 capture by memory map in chunks of frames and make its map
+    (``profiles``: with each frame's complex range profile, for the focus)."""
     cap = dca1000.open_capture(
         paths,
         samples=cfg.samples,
@@ -147,7 +151,7 @@ def process_capture(
             f"--frames {cfg.frames} to read the first sweep, or set frames = {n}"
         )
     cfg_used = cfgmod.replace(cfg, frames=n) if n != cfg.frames else cfg
-    acc = maps.MapAccumulator(cfg_used, mode=mode)
+    acc = maps.MapAccumulator(cfg_used, mode=mode, profiles=profiles)
     with _progress(n, progress, "process") as bar:
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
@@ -168,8 +172,10 @@ def process_setup_capture(
     progress: bool = False,
     packets: bool = False,
     packet_bytes: int = PACKET_BYTES,
+    profiles: bool = False,
 ) -> xr.Dataset:
     """The map of a capture described by a mmWave Studio set-up (:mod:`rotsim.io.setup`).
+    ``profiles``: with each frame's complex range profile (for the focus).
 
     ``base`` gives what the set-up does not hold (the rotor: field of view, start angle,
     direction; antenna gains). ``packets``: the files are packet recordings with DCA1000
@@ -226,7 +232,7 @@ def process_setup_capture(
     if n > whole:
         raise dca1000.CaptureError(f"frames is {n}, but the capture holds {whole} frames")
     cfg = setup.radar_config(base, frames=n)
-    acc = maps.MapAccumulator(cfg, mode=mode)
+    acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
     with _progress(n, progress, "process") as bar:
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
@@ -247,7 +253,7 @@ def _looks_like_packets(head: np.ndarray) -> bool:
 
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-METHODS = ("morph", "cfar", "matched", "fit", "posterior")
+METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus")
 
 
 def estimate_file(
@@ -294,10 +300,15 @@ def estimate_file(
             f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
             "corner plot yet"
         )
-    if glint is not None and (suffix != ".nc" or method not in ("fit", "posterior")):
+    if glint is not None and (suffix != ".nc" or method not in ("fit", "posterior", "focus")):
         raise ValueError(
-            f"--glint is for maps (.nc) with --method fit or posterior (got {src.name} with "
+            f"--glint is for maps (.nc) with --method fit, posterior or focus (got {src.name} with "
             f"--method {method})"
+        )
+    if method == "focus" and suffix != ".nc":
+        raise ValueError(
+            f"--method focus is for maps (.nc) with complex profiles (`rotsim process "
+            f"--profiles` or `rotsim simulate --profiles`): {src.name} is an image, with no phase"
         )
     if method == "matched" and suffix != ".nc":
         raise ValueError(
@@ -308,8 +319,9 @@ def estimate_file(
     if background is not None:
         if suffix != ".nc" or method == "morph":
             raise ValueError(
-                "--background is for maps (.nc) with --method cfar, matched, fit or posterior "
-                f"(got {src.name} with --method {method}): the paper's method has no such step"
+                "--background is for maps (.nc) with --method cfar, matched, fit, posterior or "
+                f"focus (got {src.name} with --method {method}): the paper's method has no such "
+                "step"
             )
         empty = load_map(background)
     paths: dict[str, Path] = {}
@@ -352,7 +364,7 @@ def estimate_file(
             from estimators.morph import detect_map
 
             det = detect_map(ds, known_count=known_count)
-        elif method in ("fit", "posterior"):
+        elif method in ("fit", "posterior", "focus"):
             from estimators.refine import detect_refined
 
             corner_png = (

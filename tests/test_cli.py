@@ -105,7 +105,8 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     assert (g["range_m"] == det["range_m"]).all()
     args = ["estimate", str(tmp_path / "m.nc"), "--method", "cfar", "--glint", "0.03", "0.03"]
     assert main([*args, "--out", str(tmp_path / "c.csv")]) == 2
-    assert "--glint is for maps (.nc) with --method fit or posterior" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--glint is for maps (.nc) with --method fit, posterior or focus" in err
     assert not (tmp_path / "c.csv").exists()
     # an image is fitted in dB: without the colour bar's values the error says what to give
     img = tmp_path / "fig.png"

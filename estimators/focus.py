@@ -1,0 +1,285 @@
+"""Azimuth from the rotor arm's synthetic aperture: the profiles' phase focused per target.
+
+The antenna sits ``arm_m`` off the rotor axis (0.05 m), so while the beam crosses a static
+point at azimuth ``theta`` its round-trip path changes by ``-2 arm cos(phi - theta)`` with the
+boresight ``phi``: a phase history ``2 k arm cos(phi - theta)`` (``k = 2 pi / lambda``) of
+about 6 rad across the two-way half-power beam, which a magnitude map throws away. Matched to
+that history (receiver ``j`` adds ``-k d j sin(phi - theta)``, ``d`` the receiver spacing) the
+frames of one range bin focus to a response about 2.6 deg wide (half power) instead of the
+beam's 31 deg, with the echo's phase fixed by the geometry instead of free.
+
+That is what makes it worth doing on this rotor: a body's scatterers interfere differently in
+every frame because the arm turns their relative phases (the magnitude map's glint, 2.4 deg SD
+for Table 2's persons and 7 deg for its drones in the fit), and the focus models exactly that
+turn. What is left is the classic glint of scatterers closer than the focus's resolution.
+
+The estimator: for each detection, the complex profiles (:func:`rotsim.dataset.profiles`, the
+static part removed: the background's profiles when given, and each bin's mean over the
+sweep) of its range bin and the two beside it are correlated with the steering vector on a
+grid of azimuths about the detection's (``+- half_width_deg``, default the two-way power beam's
+standard deviation, 13.3 deg: the farthest the beam lets glint move a fit), each
+(receiver, bin) with its own complex amplitude (no receiver phase calibration needed),
+and the peak is refined by a parabola. The statistic is the likelihood of one point in white
+complex Gaussian noise with its amplitudes profiled out: ``sum_jb |s_j^H z_jb|^2 / |s_j|^2``.
+Its SD is the Cramer-Rao bound at the estimate (the Fisher information of the azimuth with the
+amplitudes free, the noise variance from the residuals over the beam's frames).
+
+``focus_ok`` is False where the peak lies on the window's edge (the focus found no maximum
+inside it) or its deflection ``sum |a|^2 |s|^2 / sigma^2`` is under 25 (the fit's rule for a
+target's keep). What it needs and cannot check (say so when you use it on a capture): the
+target static to a fraction of a wavelength (3.9 mm) over the beam's dwell (31 deg at the
+rotor's 5.6 deg/s: 5.5 s). A steady radial speed ``v`` moves the focus by ``v / (arm omega)``
+rad, 11.7 deg for 1 mm/s on this rotor, without blurring it, as a moving target's image moves
+in a SAR; a swaying person or a hovering drone blurs it. The rotor's angle per frame and the arm
+must be known to a fraction of that too (the arm to a few mm: the phase's curvature scales
+with it, which widens the response but does not move its peak).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from rotsim import config as cfgmod
+from rotsim import glint as glintmod
+from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.dataset import check_map, profiles
+from rotsim.signal import Radar
+
+__all__ = ["FOCUS_COLUMNS", "MIN_DEFLECTION", "focus_detections", "resolution_deg"]
+
+FOCUS_COLUMNS = ["angle_deg", "angle_sd", "focus_deflection", "coherence", "focus_ok"]
+MIN_DEFLECTION = 25.0  # as the fit's keep rule: 25 independent samples, z = 5
+_COARSE_DEG = 0.25  # a fifth of the focus's half-width (1.3 deg on the paper's rotor)
+_STEP_DEG = 0.01
+_DIFF_RAD = 1e-5  # the steering's derivative by central differences
+
+
+def _steering(
+    radar: Radar,
+    frame_rad: np.ndarray,
+    theta_rad: np.ndarray,
+    range_m: float,
+    *,
+    demean: bool = True,
+) -> np.ndarray:
+    """(angles, rx, frames): the two-way amplitude beam times the round trip's phase from the
+    antenna on the arm to a point at ``range_m`` and each azimuth, at the radar's height
+    (exact, not the far field's ``-arm cos``: the arm's square over the range is 0.1-0.2 rad
+    at 5-7 m), and the receivers' ``j d sin``. ``demean``: less its mean over the frames, as
+    the profiles are."""
+    cfg = radar.config
+    off = frame_rad[None, :] - theta_rad[:, None]
+    arm = float(cfg.arm_m)
+    # the point seen from the antenna: its path and its azimuth off the boresight
+    x, y = range_m * np.cos(off) - arm, range_m * np.sin(off)
+    path = np.hypot(x, y)
+    az = np.arctan2(y, x)
+    gain = np.asarray(radar.beam.gain(jnp.asarray(az), jnp.zeros(az.shape)), float)
+    # a range bin's phase follows the path at the sampled window's middle frequency: the
+    # carrier's f0, the ramp's slope times the ADC start, and the window's own linear phase
+    mid_hz = float(cfg.f0_hz) + float(cfg.slope_hz_per_s) * (
+        float(cfg.adc_start_s) + 0.5 * (cfg.samples - 1) / float(cfg.sample_rate_hz)
+    )
+    k = 2.0 * math.pi * mid_hz / SPEED_OF_LIGHT
+    d = float(cfgmod.rx_spacing(cfg))
+    j = np.arange(cfg.rx)[None, :, None]
+    kr = 2.0 * math.pi / float(cfgmod.wavelength(cfg))  # the receivers' phase is the carrier's
+    phase = 2.0 * k * (path - range_m)[:, None, :] + kr * d * j * np.sin(az)[:, None, :]
+    s = gain[:, None, :] * np.exp(1j * phase)
+    # each bin's mean over the sweep is taken out of the profiles: so out of the steering too
+    # (a constant per receiver and bin, a nuisance fitted with the amplitude)
+    return s - s.mean(axis=-1, keepdims=True) if demean else s
+
+
+def _statistic(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per angle: the profiled likelihood ``sum_jb |s_j^H z_jb|^2 / |s_j|^2``, the amplitudes
+    (angles, rx, bins) and ``|s_j|^2`` (angles, rx). ``s``: (angles, rx, frames); ``z``: (rx,
+    frames, bins)."""
+    corr = np.einsum("arf,rfb->arb", s.conj(), z)
+    norm = np.sum(np.abs(s) ** 2, axis=-1)
+    amp = corr / norm[..., None]
+    return np.sum(np.abs(corr) ** 2 / norm[..., None], axis=(1, 2)), amp, norm
+
+
+def resolution_deg(radar: Radar | None = None) -> float:
+    """Half-power half-width (deg) of the focused response of a far point at the middle of a
+    sweep (the statistic against azimuth, noise-free, one bin).
+
+    Examples
+    --------
+    >>> round(resolution_deg(), 2)  # the paper's rotor: 0.05 m arm, 77 GHz, 44-deg beam
+    1.3
+    """
+    radar = Radar() if radar is None else radar
+    frames = np.radians(np.arange(-90.0, 90.0, 0.05))
+    s0 = _steering(radar, frames, np.zeros(1), 1e3)
+    z = np.transpose(s0, (1, 2, 0))  # the point itself, amplitude 1 in every receiver
+    grid = np.radians(np.arange(0.0, 20.0, 0.005))
+    t, _, _ = _statistic(_steering(radar, frames, grid, 1e3), z)
+    below = np.flatnonzero(t <= 0.5 * t[0])
+    if below.size == 0:
+        raise ValueError("the focused response does not fall to half within 20 deg")
+    return float(np.degrees(grid[below[0]]))
+
+
+def focus_detections(
+    ds: xr.Dataset,
+    detections: pd.DataFrame,
+    *,
+    radar: Radar | None = None,
+    background: xr.Dataset | None = None,
+    half_width_deg: float | None = None,
+    bins: int = 1,
+) -> pd.DataFrame:
+    """Focus each detection's azimuth on the map's complex profiles (module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A map with ``profile`` (:func:`rotsim.maps.range_angle_map` with ``profiles=True``).
+    detections : pandas.DataFrame
+        ``range_m`` (slant range) and ``angle_deg`` (physical azimuth) per target, e.g. the
+        fit's (:func:`estimators.refine.detect_refined`). Rows with a NaN are left out (NaN).
+    radar : Radar, optional
+        The radar (beam, arm, receivers); default the map's configuration with the default beam.
+    background : xarray.Dataset, optional
+        A map of the same site without the targets, same sweep, with profiles: subtracted as
+        complex profiles, which removes the static returns that share a target's bin.
+    half_width_deg : float, optional
+        The search about each detection's azimuth; default the two-way power beam's SD.
+    bins : int
+        Range bins on each side of the detection's bin that join its statistic (default 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`FOCUS_COLUMNS`, a row per detection in order: the focused azimuth (deg), its
+        Cramer-Rao SD (deg), the deflection, the share of the beam's frames' power the focus
+        holds (``coherence``, 1 for a point without noise) and ``focus_ok``.
+
+    Examples
+    --------
+    >>> import jax, pandas as pd
+    >>> from rotsim import maps, signal
+    >>> from rotsim.config import RadarConfig
+    >>> from rotsim.targets import PointTarget, scene_scatterers
+    >>> radar = signal.with_config(signal.Radar(), RadarConfig(start_deg=60.0, fov_deg=60.0,
+    ...                                                        frames=267, chirps=16))
+    >>> scat = scene_scatterers([PointTarget(6.0, 93.3, rcs_dbsm=0.0)])
+    >>> ds = maps.range_angle_map(signal.simulate(radar, scat, jax.random.key(0)),
+    ...                           radar.config, profiles=True)
+    >>> out = focus_detections(ds, pd.DataFrame({"range_m": [6.0], "angle_deg": [90.0]}),
+    ...                        radar=radar)
+    >>> bool(out.focus_ok[0]), bool(abs(out.angle_deg[0] - 93.3) < 0.1)
+    (True, True)
+    """
+    ds = check_map(ds)
+    z = profiles(ds)
+    if background is not None:
+        zb = profiles(check_map(background, "background"), "background")
+        if zb.shape != z.shape or not np.allclose(
+            background["frame_deg"].values, ds["frame_deg"].values
+        ):
+            raise ValueError(
+                f"background profiles have shape {zb.shape}, the map's {z.shape} (or other "
+                "frame angles): expected the same sweep of the same site"
+            )
+        z = z - zb
+    # what stays over the whole sweep is not a target the beam crosses (the leakage, its drift)
+    z = z - z.mean(axis=1, keepdims=True)
+    if not isinstance(detections, pd.DataFrame):
+        raise TypeError(f"detections is a {type(detections).__name__}, expected a DataFrame")
+    for col in ("range_m", "angle_deg"):
+        if col not in detections.columns:
+            raise ValueError(f"detections has no column {col!r}: expected range_m and angle_deg")
+    if not (isinstance(bins, int) and 0 <= bins <= 8):
+        raise ValueError(f"bins is {bins!r}, expected an int from 0 to 8")
+    if radar is None:
+        from estimators.fit import map_radar
+
+        radar = map_radar(ds, None)
+    beam_sd = math.degrees(glintmod.beam_sigma_rad(radar.beam))
+    if half_width_deg is None:
+        half_width_deg = beam_sd
+    if not (math.isfinite(half_width_deg) and half_width_deg > 0.0):
+        raise ValueError(f"half_width_deg is {half_width_deg!r}, expected a width > 0")
+    frame_rad = np.radians(ds["frame_deg"].values)
+    bin_m = ds["bin_m"].values
+    step = bin_m[1] - bin_m[0]
+    rows = []
+    for r, a in detections[["range_m", "angle_deg"]].to_numpy(float):
+        rows.append(
+            _focus_one(radar, frame_rad, z, r, a, step, bins, half_width_deg, beam_sd)
+            if np.isfinite(r) and np.isfinite(a) and r >= 0.0
+            else (math.nan, math.nan, math.nan, math.nan, False)
+        )
+    return pd.DataFrame(rows, columns=FOCUS_COLUMNS, index=detections.index).astype(
+        {"focus_ok": bool}
+    )
+
+
+def _focus_one(
+    radar: Radar,
+    frame_rad: np.ndarray,
+    z: np.ndarray,
+    range_m: float,
+    angle_deg: float,
+    step_m: float,
+    bins: int,
+    half_width_deg: float,
+    beam_sd_deg: float,
+) -> tuple[float, float, float, float, bool]:
+    b0 = int(round(range_m / step_m))
+    lo, hi = max(b0 - bins, 0), min(b0 + bins + 1, z.shape[2])
+    if lo >= hi:
+        return (math.nan, math.nan, math.nan, math.nan, False)
+    zz = z[:, :, lo:hi]
+    coarse = np.linspace(
+        angle_deg - half_width_deg,
+        angle_deg + half_width_deg,
+        int(math.ceil(2.0 * half_width_deg / _COARSE_DEG)) + 1,
+    )
+    grid_deg = coarse
+    t, _, _ = _statistic(_steering(radar, frame_rad, np.radians(grid_deg), range_m), zz)
+    i = int(np.argmax(t))
+    interior = 0 < i < len(t) - 1
+    if interior:
+        # then finely between the coarse peak's neighbours
+        grid_deg = np.arange(coarse[i - 1], coarse[i + 1] + 1e-9, _STEP_DEG)
+        t, _, _ = _statistic(_steering(radar, frame_rad, np.radians(grid_deg), range_m), zz)
+        i = int(np.argmax(t))
+        interior = 0 < i < len(t) - 1
+    if interior:
+        # a parabola through the peak and its neighbours
+        y0, y1, y2 = t[i - 1], t[i], t[i + 1]
+        den = y0 - 2.0 * y1 + y2
+        shift = 0.5 * (y0 - y2) / den if den < 0.0 else 0.0
+        est = float(grid_deg[i] + shift * _STEP_DEG)
+    else:
+        est = float(grid_deg[i])
+    th = np.radians([est - math.degrees(_DIFF_RAD), est, est + math.degrees(_DIFF_RAD)])
+    s = _steering(radar, frame_rad, th, range_m)
+    _, amp, norm = _statistic(s[1:2], zz)
+    s0, ds_ = s[1], (s[2] - s[0]) / (2.0 * _DIFF_RAD)
+    # the residuals over the beam's frames (within two of its two-way SDs) give the noise and
+    # the clutter left there, as the target sees them
+    support = np.abs(np.degrees(frame_rad) - est) <= 2.0 * beam_sd_deg
+    resid = zz[:, support, :] - amp[0][:, None, :] * s0[:, support, None]
+    n = resid.size - amp[0].size  # complex samples less the complex amplitudes fitted
+    sigma2 = float(np.sum(np.abs(resid) ** 2) / max(n, 1))
+    # Fisher information of the azimuth with each (rx, bin) amplitude free
+    cross = np.abs(np.sum(s0.conj() * ds_, axis=-1)) ** 2
+    proj = np.sum(np.abs(ds_) ** 2, axis=-1) - cross / norm[0]
+    fisher = 2.0 / sigma2 * float(np.sum(np.abs(amp[0]) ** 2 * proj[:, None]))
+    held = float(np.sum(np.abs(amp[0]) ** 2 * norm[0][:, None]))
+    deflection = held / sigma2
+    total = float(np.sum(np.abs(zz[:, support, :]) ** 2))
+    coherence = held / total if total > 0 else math.nan
+    sd = math.degrees(1.0 / math.sqrt(fisher)) if fisher > 0.0 else math.inf
+    ok = bool(interior and deflection >= MIN_DEFLECTION)
+    return (est, sd, deflection, coherence, ok)

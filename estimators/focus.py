@@ -24,8 +24,10 @@ complex Gaussian noise with its amplitudes profiled out: ``sum_jb |s_j^H z_jb|^2
 Its SD is the Cramer-Rao bound at the estimate (the Fisher information of the azimuth with the
 amplitudes free, the noise variance from the residuals over the beam's frames).
 
-``focus_ok`` is False where the peak lies on the window's edge (the focus found no maximum
-inside it) or its deflection ``sum |a|^2 |s|^2 / sigma^2`` is under 25 (the fit's rule for a
+A peak on the window's edge is followed once, a further half-width that way (the fit can be
+more than a beam SD off a glinting body: two of Table 2's drones were 15 and 17 deg off).
+``focus_ok`` is False where the peak still lies on the window's edge (the focus found no
+maximum inside it) or its deflection ``sum |a|^2 |s|^2 / sigma^2`` is under 25 (the fit's rule for a
 target's keep). What it needs and cannot check (say so when you use it on a capture): the
 target static to a fraction of a wavelength (3.9 mm) over the beam's dwell (31 deg at the
 rotor's 5.6 deg/s: 5.5 s). A steady radial speed ``v`` moves the focus by ``v / (arm omega)``
@@ -244,9 +246,16 @@ def _focus_one(
         angle_deg + half_width_deg,
         int(math.ceil(2.0 * half_width_deg / _COARSE_DEG)) + 1,
     )
-    grid_deg = coarse
-    t, _, _ = _statistic(_steering(radar, frame_rad, np.radians(grid_deg), range_m), zz)
+    t, _, _ = _statistic(_steering(radar, frame_rad, np.radians(coarse), range_m), zz)
     i = int(np.argmax(t))
+    if i in (0, len(t) - 1):
+        # the peak is on the window's edge: follow it once, a further half-width that way
+        # (the magnitude fit can be more than a beam SD off a glinting body)
+        side = -1.0 if i == 0 else 1.0
+        coarse = coarse + side * half_width_deg
+        t, _, _ = _statistic(_steering(radar, frame_rad, np.radians(coarse), range_m), zz)
+        i = int(np.argmax(t))
+    grid_deg = coarse
     interior = 0 < i < len(t) - 1
     if interior:
         # then finely between the coarse peak's neighbours

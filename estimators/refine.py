@@ -39,7 +39,7 @@ from rotsim import glint as glintmod
 from rotsim.glint import Spread
 from rotsim.signal import Radar
 
-__all__ = ["REFINED_COLUMNS", "detect_refined"]
+__all__ = ["REFINED_COLUMNS", "detect_refined", "with_focus"]
 
 REFINED_COLUMNS = [
     "range_m",
@@ -116,7 +116,8 @@ def detect_refined(
         columns=REFINED_COLUMNS,
     )
     if method == "focus":
-        return _focused(_with_glint(out, ds, radar, glint), ds, radar, background, glint)
+        fitted = _with_glint(out, ds, radar, glint)
+        return with_focus(fitted, ds, radar=radar, background=background, glint=glint)
     if method == "fit" or sol.count == 0:
         return _with_glint(out, ds, radar, glint)
     from estimators.posterior import sample_posterior
@@ -166,14 +167,17 @@ def _with_glint(
     return out
 
 
-def _focused(
+def with_focus(
     out: pd.DataFrame,
     ds: xr.Dataset,
-    radar: Radar | None,
-    background: xr.Dataset | None,
-    glint: Spread | None,
+    *,
+    radar: Radar | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = None,
 ) -> pd.DataFrame:
-    """The fit's table with its azimuths focused where the focus is good (module docstring)."""
+    """A fit's table (:func:`detect_refined`'s, method ``fit``, with the same ``glint``) with
+    its azimuths focused where the focus is good (module docstring): what method ``focus``
+    returns, without fitting again."""
     from estimators.focus import focus_detections
 
     out = out.copy()

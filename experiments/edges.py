@@ -17,9 +17,10 @@ posterior run on every map; the truth is the targets' slant range and azimuth. `
 (with ``--input if``) puts Table 2's bodies (:mod:`rotsim.targets`, their own RCS and default
 heading) at the angles instead of points; their truth is the measurable range and azimuth
 (:func:`rotsim.echoes.measurable`), and the bound, which is for points, is left empty. Writes
-``edges.csv`` (a row per seed, target and method) and ``summary.csv`` (per angle and method:
-bias, SD, mean 90% interval width and coverage, and the Cramer-Rao bound), and prints the
-summary.
+``edges.csv`` (a row per seed, target and method; with ``--input if`` also ``focus``, the
+fit's azimuths focused by the rotor arm's synthetic aperture, :mod:`estimators.focus`) and
+``summary.csv`` (per angle and method: bias, SD, mean 90% interval width and coverage, and the
+Cramer-Rao bound), and prints the summary.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from estimators import crb
 from estimators.fit import LEAKAGE
 from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
-from estimators.refine import detect_refined
+from estimators.refine import detect_refined, with_focus
 from experiments import metrics
 from rotsim import echoes, expected, maps, signal
 from rotsim.atomic import atomic_path
@@ -61,9 +62,9 @@ def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source:
 
 
 def if_map(radar: Radar, scat, key: jax.Array):
-    """The IF simulator's reference map of ``scat``."""
+    """The IF simulator's reference map of ``scat``, with its complex profiles (the focus)."""
     sweep = signal.simulate(radar, scat, key)
-    return maps.range_angle_map(sweep, radar.config, mode="reference")
+    return maps.range_angle_map(sweep, radar.config, mode="reference", profiles=True)
 
 
 def run(
@@ -104,6 +105,8 @@ def run(
                 ds = if_map(radar, scat, key)
             methods = {"morph": detect_map(ds)}
             methods["fit"] = detect_refined(ds, method="fit", radar=radar, leakage=leakage)
+            if source == "if":  # the IF's phase: the fit's azimuths focused by the arm
+                methods["focus"] = with_focus(methods["fit"], ds, radar=radar)
             if posterior:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", ChainTooShortWarning)

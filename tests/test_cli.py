@@ -168,3 +168,62 @@ def test_estimate_fits_the_real_figure(tmp_path, shared_data, capsys):
         d = (abs(det.range_m - r) <= 0.4) & (abs(det.angle_deg - a) <= 4.5)
         assert d.any(), (r, a, det[["range_m", "angle_deg"]].to_string())
     assert {"range_lo", "range_hi", "angle_lo", "angle_hi", "tau", "chain_ok"} <= set(det.columns)
+
+
+SCENE = """\
+[radar]
+frames = 160
+fov_deg = 72.0
+chirps = 16
+
+[[target]]
+name = "Drone"
+kind = "drone"
+range_m = 6.0
+angle_deg = 40.0
+heading_deg = 30.0
+
+[[target]]
+name = "Point"
+kind = "point"
+range_m = 9.3
+angle_deg = 20.0
+rcs_dbsm = -5.0
+"""
+
+
+def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
+    """A user's path: a capture's map with its complex profiles, then --method focus: the
+    fit's azimuths kept in angle_fit_deg, the focused ones within 1 deg of the measurable
+    truth; a map without profiles and an image are refused in one line, nothing written."""
+    import pandas as pd
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    out = tmp_path / "sim"
+    args = ["simulate", str(scene), "--out", str(out), "--profiles", "--no-bin", "--quiet"]
+    assert main(args) == 0
+    det_csv = tmp_path / "det.csv"
+    args = ["estimate", str(out / "map.nc"), "--method", "focus", "--out", str(det_csv)]
+    assert main(args) == 0
+    det = pd.read_csv(det_csv)
+    assert {"angle_fit_deg", "focus_deflection", "focus_ok"} <= set(det.columns)
+    truth = tomllib.loads((out / "scene.toml").read_text())["target"]
+    for t in truth:
+        r, a = t["measurable_range_m"], t["measurable_angle_deg"]
+        near = det[(abs(det["range_m"] - r) < 0.3) & (abs(det["angle_fit_deg"] - a) < 10.0)]
+        assert len(near) == 1, (t["name"], det.to_string())
+        row = near.iloc[0]
+        assert bool(row["focus_ok"]) and abs(row["angle_deg"] - a) < 1.0, (t["name"], row)
+    # the same sweep without profiles: refused before any fitting, nothing written
+    sim = load_map(out / "map.nc")
+    from rotsim.dataset import save_map
+
+    save_map(sim.drop_vars(["profile", "frame_deg", "bin_m", "part"]), tmp_path / "bare.nc")
+    bad = tmp_path / "bad.csv"
+    args = ["estimate", str(tmp_path / "bare.nc"), "--method", "focus", "--out", str(bad)]
+    assert main(args) == 2
+    assert "no complex range profiles" in capsys.readouterr().err and not bad.exists()
+    args = ["estimate", str(out / "map.png"), "--method", "focus", "--out", str(bad)]
+    assert main(args) == 2
+    assert "--method focus is for maps (.nc)" in capsys.readouterr().err and not bad.exists()

@@ -1,6 +1,6 @@
 """Table 3 from synthetic data: all 29 cases of Table 2, estimated and scored as the paper did.
 
-    rotsim table3 --out DIR [--method morph|cfar|fit|posterior] [--input figure|map]
+    rotsim table3 --out DIR [--method morph|cfar|matched|fit|posterior|focus] [--input figure|map]
                   [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
                   [--glint LATERAL DEPTH] [--leakage power|coherent]
                   [--match nominal|measurable]

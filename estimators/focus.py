@@ -2,11 +2,15 @@
 
 The antenna sits ``arm_m`` off the rotor axis (0.05 m), so while the beam crosses a static
 point at azimuth ``theta`` its round-trip path changes by ``-2 arm cos(phi - theta)`` with the
-boresight ``phi``: a phase history ``2 k arm cos(phi - theta)`` (``k = 2 pi / lambda``) of
-about 6 rad across the two-way half-power beam, which a magnitude map throws away. Matched to
-that history (receiver ``j`` adds ``-k d j sin(phi - theta)``, ``d`` the receiver spacing) the
-frames of one range bin focus to a response about 2.6 deg wide (half power) instead of the
-beam's 31 deg, with the echo's phase fixed by the geometry instead of free.
+boresight ``phi``: a phase history ``2 k arm cos(phi - theta)`` of about 6 rad across the
+two-way half-power beam, which a magnitude map throws away. A range bin's phase follows the
+path at the sampled window's middle frequency (``k = 2 pi f_mid / c``, 77.56 GHz here: the
+carrier, the slope times the ADC start and the window's own linear phase; at 77 GHz the beam's
+edges are 0.15 rad off), and :func:`_steering` takes the antenna's exact path at the
+detection's range rather than the far field's ``-arm cos``. Matched to that history (receiver
+``j`` adds its ``j d sin`` of the carrier, ``d`` the receiver spacing) the frames of one range
+bin focus to a response about 2.6 deg wide (half power) instead of the beam's 31 deg, with
+the echo's phase fixed by the geometry instead of free.
 
 That is what makes it worth doing on this rotor: a body's scatterers interfere differently in
 every frame because the arm turns their relative phases (the magnitude map's glint, 2.4 deg SD

@@ -56,7 +56,6 @@ REFINED_COLUMNS = [
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
 METHODS = ("fit", "posterior", "focus")
-FOCUS_ADDED = ["angle_fit_deg", "focus_deflection", "focus_ok"]
 
 
 def detect_refined(

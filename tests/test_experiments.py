@@ -142,3 +142,19 @@ def test_edges_names_an_unknown_input(tmp_path):
     with pytest.raises(ValueError, match="body is 'bus', expected one of"):
         edges.run(1, tmp_path, 9.1, -8.1, posterior=False, source="if", body="bus")
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_coherent_probe_finds_the_targets_over_the_noise_at_their_cells(tmp_path):
+    """experiments.coherent on case e at 200 frames: a row per target with the map's and the
+    focus's deflection; the noise alone at the same cells stays under chi-square's tail for
+    12 complex amplitudes searched over +-3 deg (under 60), and the targets the map holds
+    (deflection over 25) are focused over it."""
+    from experiments import coherent
+
+    df = coherent.run(["e"], 0, tmp_path, frames=200)
+    assert (tmp_path / "coherent.csv").is_file() and len(df) == 6
+    assert (df["focused_noise"] < 60.0).all(), df.to_string()
+    strong = df[df["deflection"] > 25.0]
+    assert len(strong) >= 2 and (strong["focused"] > df["focused_noise"].max()).all()
+    with pytest.raises(ValueError, match="unknown Table 2 case 'zz'"):
+        coherent.run(["zz"], 0, tmp_path)

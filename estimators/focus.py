@@ -56,7 +56,7 @@ from rotsim.constants import SPEED_OF_LIGHT
 from rotsim.dataset import check_map, profiles
 from rotsim.signal import Radar
 
-__all__ = ["FOCUS_COLUMNS", "MIN_DEFLECTION", "focus_detections", "resolution_deg"]
+__all__ = ["FOCUS_COLUMNS", "MIN_DEFLECTION", "focus_detections", "resolution_deg", "scan"]
 
 FOCUS_COLUMNS = ["angle_deg", "angle_sd", "focus_deflection", "coherence", "focus_ok"]
 MIN_DEFLECTION = 25.0  # as the fit's keep rule: 25 independent samples, z = 5
@@ -119,7 +119,7 @@ def resolution_deg(radar: Radar | None = None) -> float:
     Examples
     --------
     >>> round(resolution_deg(), 2)  # the paper's rotor: 0.05 m arm, 77 GHz, 44-deg beam
-    1.3
+    1.28
     """
     radar = Radar() if radar is None else radar
     frames = np.radians(np.arange(-90.0, 90.0, 0.05))
@@ -184,20 +184,7 @@ def focus_detections(
     >>> bool(out.focus_ok[0]), bool(abs(out.angle_deg[0] - 93.3) < 0.1)
     (True, True)
     """
-    ds = check_map(ds)
-    z = profiles(ds)
-    if background is not None:
-        zb = profiles(check_map(background, "background"), "background")
-        if zb.shape != z.shape or not np.allclose(
-            background["frame_deg"].values, ds["frame_deg"].values
-        ):
-            raise ValueError(
-                f"background profiles have shape {zb.shape}, the map's {z.shape} (or other "
-                "frame angles): expected the same sweep of the same site"
-            )
-        z = z - zb
-    # what stays over the whole sweep is not a target the beam crosses (the leakage, its drift)
-    z = z - z.mean(axis=1, keepdims=True)
+    z = _moving(ds, background)
     if not isinstance(detections, pd.DataFrame):
         raise TypeError(f"detections is a {type(detections).__name__}, expected a DataFrame")
     for col in ("range_m", "angle_deg"):
@@ -227,6 +214,101 @@ def focus_detections(
     return pd.DataFrame(rows, columns=FOCUS_COLUMNS, index=detections.index).astype(
         {"focus_ok": bool}
     )
+
+
+def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
+    """The map's profiles (rx, frame, bin) less the background's and each bin's sweep mean."""
+    ds = check_map(ds)
+    z = profiles(ds)
+    if background is not None:
+        zb = profiles(check_map(background, "background"), "background")
+        if zb.shape != z.shape or not np.allclose(
+            background["frame_deg"].values, ds["frame_deg"].values
+        ):
+            raise ValueError(
+                f"background profiles have shape {zb.shape}, the map's {z.shape} (or other "
+                "frame angles): expected the same sweep of the same site"
+            )
+        z = z - zb
+    # what stays over the whole sweep is not a target the beam crosses (the leakage, its drift)
+    return z - z.mean(axis=1, keepdims=True)
+
+
+def scan(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    background: xr.Dataset | None = None,
+    bins: int = 1,
+    step_deg: float = _COARSE_DEG,
+) -> xr.DataArray:
+    """The focused statistic over every bin and azimuth of the sweep, each bin whitened by its
+    own noise: the building block of a coherent detector (none is built on it yet).
+
+    Each bin's noise variance is the median of ``|z|^2`` over its frames and receivers over
+    ``ln 2`` (an exponential's median; a target fills few of a bin's frames). The steering is
+    the far field's (the near-field term costs under 1% of a 5-m point's statistic). Where
+    only noise is, the value's mean is ``rx (2 bins + 1)`` (the ``dof`` attribute) and a point
+    adds its deflection. With ``bins=0`` it is a Gamma variable of shape ``rx`` and scale 1;
+    with neighbours it is wider than that Gamma of shape ``dof``, since the window correlates
+    adjacent bins (0.7 for the Hann window: variance 18 against 12 with ``bins=1``).
+
+    Returns
+    -------
+    xarray.DataArray
+        Over (``angle``, ``bin``) with ``angle_deg`` (the sweep, ``step_deg`` apart) and
+        ``range_m`` (the profiles' ``bin_m``).
+
+    Examples
+    --------
+    >>> import jax
+    >>> from rotsim import maps, signal
+    >>> from rotsim.config import RadarConfig
+    >>> from rotsim.targets import PointTarget, scene_scatterers
+    >>> radar = signal.with_config(signal.Radar(), RadarConfig(start_deg=60.0, fov_deg=60.0,
+    ...                                                        frames=267, chirps=16))
+    >>> scat = scene_scatterers([PointTarget(6.0, 93.3, rcs_dbsm=-10.0)])
+    >>> ds = maps.range_angle_map(signal.simulate(radar, scat, jax.random.key(0)),
+    ...                           radar.config, profiles=True)
+    >>> t = scan(ds, radar=radar).isel(bin=slice(24, None))
+    >>> peak = t.where(t == t.max(), drop=True)
+    >>> float(peak.angle_deg[0]), round(float(peak.range_m[0]), 2)
+    (93.25, 5.86)
+    """
+    z = _moving(ds, background)
+    if not (isinstance(bins, int) and 0 <= bins <= 8):
+        raise ValueError(f"bins is {bins!r}, expected an int from 0 to 8")
+    if not (math.isfinite(step_deg) and 0.0 < step_deg <= 5.0):
+        raise ValueError(f"step_deg is {step_deg!r}, expected a step in (0, 5] deg")
+    if radar is None:
+        from estimators.fit import map_radar
+
+        radar = map_radar(ds, None)
+    cfg = radar.config
+    frame_rad = np.radians(ds["frame_deg"].values)
+    lo = float(cfg.start_deg)
+    hi = lo + float(cfg.direction) * float(cfg.fov_deg)
+    grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, step_deg)
+    sigma2 = np.median(np.abs(z) ** 2, axis=(0, 1)) / math.log(2.0)
+    zw = z / np.sqrt(np.where(sigma2 > 0.0, sigma2, np.inf))[None, None, :]
+    s = _steering(radar, frame_rad, np.radians(grid), 1e3)
+    t, _, _ = _statistic_bins(s, zw)
+    # each bin with its neighbours' statistic: the sum over a window of 2 bins + 1
+    kernel = np.ones(2 * bins + 1)
+    t = np.apply_along_axis(lambda v: np.convolve(v, kernel, mode="same"), 1, t)
+    return xr.DataArray(
+        t,
+        dims=("angle", "bin"),
+        coords={"angle_deg": ("angle", grid), "range_m": ("bin", ds["bin_m"].values)},
+        attrs={"dof": cfg.rx * (2 * bins + 1), "quantity": "focused statistic / noise"},
+    )
+
+
+def _statistic_bins(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_statistic` kept per bin: (angles, bins)."""
+    corr = np.einsum("arf,rfb->arb", s.conj(), z)
+    norm = np.sum(np.abs(s) ** 2, axis=-1)
+    return np.sum(np.abs(corr) ** 2 / norm[..., None], axis=1), corr, norm
 
 
 def _focus_one(

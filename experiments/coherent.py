@@ -13,7 +13,12 @@ with fresh noise (``fold_in(key, NOISE_TAG)``). At each target's measurable rang
   truth, 3 bins, the empty-site profiles subtracted) on the case's sweep: the target as it
   was drawn (its Swerling power included);
 - ``focused_noise``: the same on the second empty sweep less the first, at the same cells:
-  what noise alone gives there (12 complex amplitudes fitted and the best of a +-3 deg search).
+  what noise alone gives there (12 complex amplitudes fitted and the best of a +-3 deg search);
+- ``scanned``: :func:`estimators.focus.scan` (every bin whitened by its noise, a bin on each
+  side) on the case's sweep, its largest value within +-3 deg and a bin of the target's cell;
+  ``scan_noise_max``: the scan's largest value anywhere on the map (bins from the authors'
+  24th, all azimuths of the sweep) on the second empty sweep less the first: the threshold a
+  coherent detector would need over the whole map, for this case's noise.
 
 A probe for a coherent detector, not one: the truth tells it where to look. Writes
 ``coherent.csv`` (a row per target) atomically and prints it with a summary.
@@ -29,10 +34,11 @@ import numpy as np
 import pandas as pd
 
 from estimators import crb
-from estimators.focus import focus_detections
+from estimators.focus import focus_detections, scan
 from experiments.table3 import case_scene, simulate_case
 from rotsim import maps, signal
 from rotsim.atomic import atomic_path
+from rotsim.maps import REFERENCE_ZERO
 from rotsim.pipeline import truth
 from rotsim.scene import table2
 from rotsim.targets import scene_scatterers
@@ -61,6 +67,9 @@ def run(cases: list[str], seed: int, out: Path, frames: int | None = None) -> pd
         kw = {"radar": scene.radar, "background": bg, "half_width_deg": HALF_WIDTH_DEG}
         f = focus_detections(ds, cells, **kw)
         f0 = focus_detections(bg2, cells, **kw)
+        s = scan(ds, radar=scene.radar, background=bg)
+        s0 = scan(bg2, radar=scene.radar, background=bg).isel(bin=slice(REFERENCE_ZERO, None))
+        noise_max = float(s0.max())
         bodies = list(scene.targets)
         mag = crb.deflection(scene.radar, [scene_scatterers([b]) for b in bodies], background=True)
         for i, name in enumerate(t.names):
@@ -74,6 +83,10 @@ def run(cases: list[str], seed: int, out: Path, frames: int | None = None) -> pd
                     "deflection": float(mag[i]),
                     "focused": float(f["focus_deflection"].iloc[i]),
                     "focused_noise": float(f0["focus_deflection"].iloc[i]),
+                    "scanned": _near(
+                        s, float(t.measurable_range_m[i]), float(t.measurable_angle_deg[i])
+                    ),
+                    "scan_noise_max": noise_max,
                     "angle_err": float(f["angle_deg"].iloc[i] - t.measurable_angle_deg[i]),
                 }
             )
@@ -85,12 +98,24 @@ def run(cases: list[str], seed: int, out: Path, frames: int | None = None) -> pd
     noise = df["focused_noise"].to_numpy()
     weak = df.deflection < 25
     over = int((weak & (df.focused > noise.max())).sum())
+    top = float(df["scan_noise_max"].to_numpy().max())
     print(
         f"noise alone: median {np.median(noise):.1f}, max {noise.max():.1f} over {len(df)} cells; "
         f"targets with the map's deflection under 25: {int(weak.sum())}, of them focused over "
-        f"the noise's max: {over}"
+        f"the noise's max: {over}; scanned over the largest whole-map noise scan ({top:.1f}): "
+        f"{int((df.scanned > top).sum())} of {len(df)}, {int((weak & (df.scanned > top)).sum())} "
+        "of the weak"
     )
     return df
+
+
+def _near(t, range_m: float, angle_deg: float) -> float:
+    """The scan's largest value within +-3 deg and one bin of a cell."""
+    step = float(t.range_m[1] - t.range_m[0])
+    b = int(round(range_m / step))
+    box = t.isel(bin=slice(max(b - 1, 0), b + 2))
+    box = box.where(abs(box.angle_deg - angle_deg) <= HALF_WIDTH_DEG, drop=True)
+    return float(box.max()) if box.size else float("nan")
 
 
 def main() -> None:

@@ -150,3 +150,34 @@ def test_profiles_round_trip_and_what_is_refused(tmp_path):
         ds, pd.DataFrame({"range_m": [np.nan, 6.0], "angle_deg": [90.0, 90.0]}), radar=QUIET
     )
     assert np.isnan(out.angle_deg[0]) and not out.focus_ok[0] and out.focus_ok[1]
+
+
+def test_the_docstring_examples_run():
+    import doctest
+
+    result = doctest.testmod(focus)
+    assert result.attempted >= 3 and result.failed == 0
+
+
+def test_scan_of_noise_alone_is_gamma_of_its_degrees_of_freedom():
+    """Two sweeps of the empty site (the same clutter, fresh noise), one less the other: one
+    bin's scan over every cell has the mean and variance of a Gamma of shape rx = 4 to 5% and
+    15%, its top 0.1% under 1.3 times that Gamma's 1e-4 quantile (cells overlap, so fewer are
+    independent than counted); with a bin on each side the mean is 12 and the variance wider
+    than 12, as adjacent Hann bins correlate."""
+    from scipy import stats
+
+    key = jax.random.key(4)
+    target = [PointTarget(6.0, 90.0)]
+    a = sweep_map(RADAR, target, key, empty=True)
+    b = sweep_map(RADAR, target, key, noise_key=jax.random.fold_in(key, 1), empty=True)
+    one_bin = focus.scan(a, radar=RADAR, background=b, bins=0).isel(bin=slice(24, None))
+    assert one_bin.attrs["dof"] == 4
+    v = one_bin.values.ravel()
+    assert np.mean(v) == pytest.approx(4.0, rel=0.05)
+    assert np.var(v) == pytest.approx(4.0, rel=0.15)
+    assert np.quantile(v, 0.999) < 1.3 * stats.gamma.isf(1e-4, 4)
+    three = focus.scan(a, radar=RADAR, background=b).isel(bin=slice(25, -1))
+    assert three.attrs["dof"] == 12
+    assert np.mean(three.values) == pytest.approx(12.0, rel=0.05)
+    assert np.var(three.values) > 1.2 * 12.0

@@ -144,6 +144,7 @@ def test_edges_names_an_unknown_input(tmp_path):
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.slow
 def test_coherent_probe_finds_the_targets_over_the_noise_at_their_cells(tmp_path):
     """experiments.coherent on case e at 200 frames: a row per target with the map's and the
     focus's deflection; the noise alone at the same cells stays under chi-square's tail for

@@ -102,14 +102,19 @@ def _steering(
     return s - s.mean(axis=-1, keepdims=True) if demean else s
 
 
-def _statistic(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per angle: the profiled likelihood ``sum_jb |s_j^H z_jb|^2 / |s_j|^2``, the amplitudes
-    (angles, rx, bins) and ``|s_j|^2`` (angles, rx). ``s``: (angles, rx, frames); ``z``: (rx,
-    frames, bins)."""
+def _correlate(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per angle, receiver and bin: ``|s_j^H z_jb|^2 / |s_j|^2``, the correlation ``s_j^H
+    z_jb`` and ``|s_j|^2`` (angles, rx). ``s``: (angles, rx, frames); ``z``: (rx, frames, bins)."""
     corr = np.einsum("arf,rfb->arb", s.conj(), z)
     norm = np.sum(np.abs(s) ** 2, axis=-1)
-    amp = corr / norm[..., None]
-    return np.sum(np.abs(corr) ** 2 / norm[..., None], axis=(1, 2)), amp, norm
+    return np.abs(corr) ** 2 / norm[..., None], corr, norm
+
+
+def _statistic(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per angle: the profiled likelihood ``sum_jb |s_j^H z_jb|^2 / |s_j|^2``, the amplitudes
+    (angles, rx, bins) and ``|s_j|^2`` (angles, rx)."""
+    power, corr, norm = _correlate(s, z)
+    return np.sum(power, axis=(1, 2)), corr / norm[..., None], norm
 
 
 def resolution_deg(radar: Radar | None = None) -> float:
@@ -184,7 +189,6 @@ def focus_detections(
     >>> bool(out.focus_ok[0]), bool(abs(out.angle_deg[0] - 93.3) < 0.1)
     (True, True)
     """
-    z = _moving(ds, background)
     if not isinstance(detections, pd.DataFrame):
         raise TypeError(f"detections is a {type(detections).__name__}, expected a DataFrame")
     for col in ("range_m", "angle_deg"):
@@ -192,6 +196,7 @@ def focus_detections(
             raise ValueError(f"detections has no column {col!r}: expected range_m and angle_deg")
     if not (isinstance(bins, int) and 0 <= bins <= 8):
         raise ValueError(f"bins is {bins!r}, expected an int from 0 to 8")
+    z = _moving(ds, background)
     if radar is None:
         from estimators.fit import map_radar
 
@@ -292,7 +297,7 @@ def scan(
     sigma2 = np.median(np.abs(z) ** 2, axis=(0, 1)) / math.log(2.0)
     zw = z / np.sqrt(np.where(sigma2 > 0.0, sigma2, np.inf))[None, None, :]
     s = _steering(radar, frame_rad, np.radians(grid), 1e3)
-    t, _, _ = _statistic_bins(s, zw)
+    t = np.sum(_correlate(s, zw)[0], axis=1)  # (angles, bins)
     # each bin with its neighbours' statistic: the sum over a window of 2 bins + 1
     kernel = np.ones(2 * bins + 1)
     t = np.apply_along_axis(lambda v: np.convolve(v, kernel, mode="same"), 1, t)
@@ -302,13 +307,6 @@ def scan(
         coords={"angle_deg": ("angle", grid), "range_m": ("bin", ds["bin_m"].values)},
         attrs={"dof": cfg.rx * (2 * bins + 1), "quantity": "focused statistic / noise"},
     )
-
-
-def _statistic_bins(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_statistic` kept per bin: (angles, bins)."""
-    corr = np.einsum("arf,rfb->arb", s.conj(), z)
-    norm = np.sum(np.abs(s) ** 2, axis=-1)
-    return np.sum(np.abs(corr) ** 2 / norm[..., None], axis=1), corr, norm
 
 
 def _focus_one(

@@ -86,9 +86,9 @@ def detect_refined(
     if method not in METHODS:
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
     if method == "focus":
-        from rotsim.dataset import profiles
+        from rotsim.dataset import check_profiles
 
-        profiles(ds)  # a map without them is refused before the fit's minutes
+        check_profiles(ds)  # a map without them is refused before the fit's minutes
     if glint is not None and not isinstance(glint, Spread):
         raise TypeError(f"glint is a {type(glint).__name__}, expected rotsim.glint.Spread or None")
     sol = fit_map(ds, detections, radar=radar, background=background, leakage=leakage)

@@ -36,7 +36,6 @@ import pandas as pd
 from estimators import crb
 from estimators.focus import focus_detections, scan
 from experiments.table3 import case_scene, simulate_case
-from rotsim import maps, signal
 from rotsim.atomic import atomic_path
 from rotsim.maps import REFERENCE_ZERO
 from rotsim.pipeline import truth
@@ -58,10 +57,7 @@ def run(cases: list[str], seed: int, out: Path, frames: int | None = None) -> pd
         key = jax.random.fold_in(jax.random.key(seed), names.index(c))
         ds = simulate_case(scene, key, profiles=True)
         bg = simulate_case(scene, key, empty=True, profiles=True)
-        scat = signal.silenced(scene_scatterers(list(scene.targets)))
-        noise = jax.random.fold_in(key, NOISE_TAG)
-        sweep = signal.simulate(scene.radar, scat, key, noise_key=noise)
-        bg2 = maps.range_angle_map(sweep, scene.radar.config, profiles=True)
+        bg2 = simulate_case(scene, key, empty=True, profiles=True, noise_tag=NOISE_TAG)
         t = truth(scene)
         cells = pd.DataFrame({"range_m": t.measurable_range_m, "angle_deg": t.measurable_angle_deg})
         kw = {"radar": scene.radar, "background": bg, "half_width_deg": HALF_WIDTH_DEG}

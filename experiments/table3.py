@@ -122,13 +122,20 @@ def case_scene(case: str, *, text_car: bool = False, frames: int | None = None) 
     return parse_scene(data, source=f"table2:{case}")
 
 
-def simulate_case(scene: Scene, key: jax.Array, *, empty: bool = False, profiles: bool = False):
-    """The case's map; ``empty``: the same site without its targets, with fresh noise;
-    ``profiles``: with its complex range profiles (for the focus)."""
+def simulate_case(
+    scene: Scene,
+    key: jax.Array,
+    *,
+    empty: bool = False,
+    profiles: bool = False,
+    noise_tag: int = BACKGROUND_TAG,
+):
+    """The case's map; ``empty``: the same site without its targets, with fresh noise (key
+    ``fold_in(key, noise_tag)``); ``profiles``: with its complex range profiles (the focus)."""
     cfg = scene.radar.config
     scat = scene_scatterers(list(scene.targets))
     if empty:
-        noise = jax.random.fold_in(key, BACKGROUND_TAG)
+        noise = jax.random.fold_in(key, noise_tag)
         sweep = signal.simulate(scene.radar, signal.silenced(scat), key, noise_key=noise)
     else:
         sweep = signal.simulate(scene.radar, scat, key)

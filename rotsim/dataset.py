@@ -127,8 +127,8 @@ def with_profiles(
     return out
 
 
-def profiles(ds: xr.Dataset, name: str = "map") -> np.ndarray:
-    """The complex range profiles (rx, frame, bin) a map carries, or a clear error."""
+def check_profiles(ds: xr.Dataset, name: str = "map") -> xr.DataArray:
+    """The map's ``profile`` variable, or a clear error where it has none or a foreign one."""
     if "profile" not in ds:
         raise ValueError(
             f"{name} has no complex range profiles: focusing needs the IF's phase (a map made "
@@ -142,7 +142,12 @@ def profiles(ds: xr.Dataset, name: str = "map") -> np.ndarray:
     for coord in ("frame_deg", "bin_m"):
         if coord not in ds.coords:
             raise ValueError(f"{name} has no coordinate {coord!r} for its profiles")
-    v = np.asarray(p.values, dtype=np.float64)
+    return p
+
+
+def profiles(ds: xr.Dataset, name: str = "map") -> np.ndarray:
+    """The complex range profiles (rx, frame, bin) a map carries, or a clear error."""
+    v = np.asarray(check_profiles(ds, name).values, dtype=np.float64)
     return v[..., 0] + 1j * v[..., 1]
 
 

@@ -85,7 +85,7 @@ def _steering(
     x, y = range_m * np.cos(off) - arm, range_m * np.sin(off)
     path = np.hypot(x, y)
     az = np.arctan2(y, x)
-    gain = np.asarray(radar.beam.gain(jnp.asarray(az), jnp.zeros(az.shape)), float)
+    gain = _gain(radar, az)
     # a range bin's phase follows the path at the sampled window's middle frequency: the
     # carrier's f0, the ramp's slope times the ADC start, and the window's own linear phase
     mid_hz = float(cfg.f0_hz) + float(cfg.slope_hz_per_s) * (
@@ -100,6 +100,16 @@ def _steering(
     # each bin's mean over the sweep is taken out of the profiles: so out of the steering too
     # (a constant per receiver and bin, a nuisance fitted with the amplitude)
     return s - s.mean(axis=-1, keepdims=True) if demean else s
+
+
+def _gain(radar: Radar, az: np.ndarray) -> np.ndarray:
+    """The beam's gain at azimuths ``az`` (rad, elevation 0), evaluated on arrays padded to a
+    power of two so that XLA compiles a handful of shapes, not one per call."""
+    flat = np.ravel(az)
+    size = 1 << max(12, (flat.size - 1).bit_length())
+    padded = jnp.asarray(np.pad(flat, (0, size - flat.size)))
+    g = np.asarray(radar.beam.gain(padded, jnp.zeros(size, padded.dtype)), float)
+    return g[: flat.size].reshape(np.shape(az))
 
 
 def _correlate(s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -124,18 +134,24 @@ def resolution_deg(radar: Radar | None = None) -> float:
     Examples
     --------
     >>> round(resolution_deg(), 2)  # the paper's rotor: 0.05 m arm, 77 GHz, 44-deg beam
-    1.28
+    1.27
     """
     radar = Radar() if radar is None else radar
     frames = np.radians(np.arange(-90.0, 90.0, 0.05))
     s0 = _steering(radar, frames, np.zeros(1), 1e3)
     z = np.transpose(s0, (1, 2, 0))  # the point itself, amplitude 1 in every receiver
-    grid = np.radians(np.arange(0.0, 20.0, 0.005))
-    t, _, _ = _statistic(_steering(radar, frames, grid, 1e3), z)
-    below = np.flatnonzero(t <= 0.5 * t[0])
-    if below.size == 0:
+
+    def response(deg: float) -> float:
+        return float(_statistic(_steering(radar, frames, np.radians([deg]), 1e3), z)[0][0])
+
+    half = 0.5 * response(0.0)
+    lo, hi = 0.0, 20.0
+    if response(hi) > half:
         raise ValueError("the focused response does not fall to half within 20 deg")
-    return float(np.degrees(grid[below[0]]))
+    for _ in range(30):  # bisection to 2e-8 deg: the response falls monotonically to there
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if response(mid) > half else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def focus_detections(
@@ -248,7 +264,8 @@ def scan(
     step_deg: float = _COARSE_DEG,
 ) -> xr.DataArray:
     """The focused statistic over every bin and azimuth of the sweep, each bin whitened by its
-    own noise: the building block of a coherent detector (none is built on it yet).
+    own noise: the focused statistic of each bin alone (:mod:`estimators.coherent` detects on a
+    range-matched form of it).
 
     Each bin's noise variance is the median of ``|z|^2`` over its frames and receivers over
     ``ln 2`` (an exponential's median; a target fills few of a bin's frames). The steering is

@@ -23,6 +23,13 @@ focus is good (``focus_ok``) it replaces the fit's azimuth, SD and interval (wit
 the classic glint of the body's lateral spread over its range, since the focus models the arm's
 phase turn); elsewhere the fit's stay. ``angle_fit_deg`` keeps the fit's azimuth, and
 ``focus_deflection`` the focus's deflection.
+
+``coherent`` is the focus plus the objects the profiles' phase detects that no detection of the
+magnitude map explains (:func:`estimators.coherent.detect_coherent`, CLEAN on the focused
+statistic at a false alarm probability per map): their range and azimuth from the phase, their
+SDs the Cramer-Rao bounds, their intervals with the same glint prior as the focus's, their RCS
+from the radar equation; nothing of the fit (``chi2_dof`` NaN, ``result`` -1, ``fit_ok``
+False). ``detected_by`` says which: ``map`` or ``phase``.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ from rotsim import glint as glintmod
 from rotsim.glint import Spread
 from rotsim.signal import Radar
 
-__all__ = ["REFINED_COLUMNS", "detect_refined", "with_focus"]
+__all__ = ["REFINED_COLUMNS", "detect_refined", "with_coherent", "with_focus"]
 
 REFINED_COLUMNS = [
     "range_m",
@@ -55,7 +62,8 @@ REFINED_COLUMNS = [
     "fit_ok",
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
-METHODS = ("fit", "posterior", "focus")
+METHODS = ("fit", "posterior", "focus", "coherent")
+PHASE_RESULT = -1  # the result code of an object detected on the phase, with no fit
 
 
 def detect_refined(
@@ -81,11 +89,12 @@ def detect_refined(
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``,
     ``ess`` and ``chain_ok``; focus runs ``angle_fit_deg``, ``focus_deflection`` and
-    ``focus_ok``); a map without targets gives an empty table.
+    ``focus_ok``; coherent runs those and ``detected_by``); a map without targets gives an
+    empty table.
     """
     if method not in METHODS:
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
-    if method == "focus":
+    if method in ("focus", "coherent"):
         from rotsim.dataset import check_profiles
 
         check_profiles(ds)  # a map without them is refused before the fit's minutes
@@ -114,9 +123,12 @@ def detect_refined(
         },
         columns=REFINED_COLUMNS,
     )
-    if method == "focus":
+    if method in ("focus", "coherent"):
         fitted = _with_glint(out, ds, radar, glint)
-        return with_focus(fitted, ds, radar=radar, background=background, glint=glint)
+        focused = with_focus(fitted, ds, radar=radar, background=background, glint=glint)
+        if method == "focus":
+            return focused
+        return with_coherent(focused, ds, radar=radar, background=background, glint=glint)
     if method == "fit" or sol.count == 0:
         return _with_glint(out, ds, radar, glint)
     from estimators.posterior import sample_posterior
@@ -207,6 +219,63 @@ def with_focus(
     out["focus_deflection"] = f["focus_deflection"].to_numpy(float)
     out["focus_ok"] = ok
     return out
+
+
+def with_coherent(
+    out: pd.DataFrame,
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = None,
+    **options,
+) -> pd.DataFrame:
+    """A focused table (:func:`with_focus`'s) with the objects the phase detects and it does not
+    hold appended (module docstring): what method ``coherent`` returns. ``options`` go to
+    :func:`estimators.coherent.detect_coherent` (``pfa``, ``merge_m``, ...)."""
+    from estimators.coherent import detect_coherent
+
+    radar = map_radar(ds, radar)
+    new = detect_coherent(ds, radar=radar, background=background, known=out, **options)
+    out = out.copy()
+    out["detected_by"] = "map"
+    if len(new) == 0:
+        return out
+    rng = new["range_m"].to_numpy(float)
+    a, r_sd, a_sd = (new[c].to_numpy(float) for c in ("angle_deg", "range_sd", "angle_sd"))
+    r_sd, a_sd = (np.where(np.isfinite(v), v, np.nan) for v in (r_sd, a_sd))
+    if glint is None:
+        a_scale, r_scale = np.zeros(len(new)), np.zeros(len(new))
+    else:
+        # as the focus's: the classic glint in azimuth, the body's depth in range
+        a_scale, r_scale = np.degrees(glint.lateral_m / rng), np.full(len(new), glint.depth_m)
+    a_half = glintmod.interval_halfwidth(a_sd, a_scale)
+    r_half = glintmod.interval_halfwidth(r_sd, r_scale)
+    rows = pd.DataFrame(
+        {
+            "range_m": rng,
+            "angle_deg": a,
+            "rcs_dbsm": new["rcs_dbsm"].to_numpy(float),
+            "range_sd": r_sd,
+            "angle_sd": a_sd,
+            "range_lo": rng - r_half,
+            "range_hi": rng + r_half,
+            "angle_lo": a - a_half,
+            "angle_hi": a + a_half,
+            "angle_glint_deg": a_scale,
+            "range_glint_m": r_scale,
+            "chi2_dof": np.nan,
+            "result": PHASE_RESULT,
+            "result_name": "phase detection (not fitted)",
+            "bounded": False,
+            "fit_ok": False,
+            "angle_fit_deg": np.nan,
+            "focus_deflection": new["focus_deflection"].to_numpy(float),
+            "focus_ok": True,
+            "detected_by": "phase",
+        }
+    )
+    return pd.concat([out, rows.reindex(columns=out.columns)], ignore_index=True)
 
 
 def _finite_sd(df: pd.DataFrame) -> pd.DataFrame:

@@ -1,8 +1,8 @@
 """Table 3 from synthetic data: all 29 cases of Table 2, estimated and scored as the paper did.
 
-    rotsim table3 --out DIR [--method morph|cfar|matched|fit|posterior|focus] [--input figure|map]
-                  [--cases a b ...] [--seed S] [--text-car] [--frames N] [--background]
-                  [--glint LATERAL DEPTH] [--leakage power|coherent]
+    rotsim table3 --out DIR [--method morph|cfar|matched|fit|posterior|focus|coherent]
+                  [--input figure|map] [--cases a b ...] [--seed S] [--text-car] [--frames N]
+                  [--background] [--glint LATERAL DEPTH] [--leakage power|coherent]
                   [--match nominal|measurable]
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
@@ -85,8 +85,8 @@ TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
 # the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
 DETECT_Z = 5.0
-METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus")
-REFINED = ("fit", "posterior", "focus")  # the methods of estimators.refine
+METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent")
+REFINED = ("fit", "posterior", "focus", "coherent")  # the methods of estimators.refine
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
 # a car's dominant face lies about 2 m before its footprint centre)
@@ -107,6 +107,7 @@ UNCERTAINTY_COLUMNS = (
     "chain_ok",
     "angle_fit_deg",
     "focus_ok",
+    "detected_by",
 )
 STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 
@@ -172,7 +173,7 @@ def estimate(
             ds, method=method, key=key, background=background, glint=glint, leakage=leakage
         )
     if glint is not None:
-        raise ValueError(f"--glint is for the fit, the posterior and the focus, not {method}")
+        raise ValueError(f"--glint is for fit, posterior, focus and coherent, not {method}")
     if background is not None:
         raise ValueError("the morphological method has no background step: drop --background")
     from estimators.morph import detect_image, detect_map
@@ -212,7 +213,7 @@ def score_case(
     """
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
-    focus = method == "focus"
+    focus = method in ("focus", "coherent")  # the methods that need the complex profiles
     ds = simulate_case(scene, key, profiles=focus)
     empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
     with tempfile.TemporaryDirectory() as tmp:
@@ -294,6 +295,8 @@ def truth_positions(t, match: str) -> np.ndarray:
 def _cell(v):
     if isinstance(v, bool | np.bool_):
         return bool(v)
+    if isinstance(v, str):
+        return v
     return round(float(v), 4)
 
 
@@ -327,11 +330,11 @@ def run(
     if background and method == "morph":
         raise ValueError("--background: the morphological method has no background step")
     if glint is not None and method not in REFINED:
-        raise ValueError(f"--glint is for the fit, the posterior and the focus, not {method}")
+        raise ValueError(f"--glint is for fit, posterior, focus and coherent, not {method}")
     if leakage not in LEAKAGE:
         raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
     if leakage != "power" and method not in REFINED:
-        raise ValueError(f"--leakage is for the fit, the posterior and the focus, not {method}")
+        raise ValueError(f"--leakage is for fit, posterior, focus and coherent, not {method}")
     if match not in MATCH:
         raise ValueError(f"match is {match!r}, expected one of {MATCH}")
     all_cases = list(table2())
@@ -547,6 +550,8 @@ def fit_flags(df: pd.DataFrame) -> dict | None:
     if "fit_ok" not in df or "bounded" not in df:
         return None
     m = df[np.asarray(df["matched"], dtype=bool)]
+    if "detected_by" in m:  # the phase's detections have no fit to judge
+        m = m[np.asarray(m["detected_by"]) != "phase"]
     ok = np.asarray(m["fit_ok"], dtype=bool)
     return {
         "matched": len(m),

@@ -49,7 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--profiles",
         action="store_true",
-        help="map.nc also keeps each frame's complex range profile (for --method focus)",
+        help="map.nc also keeps each frame's complex range profile (--method focus, coherent)",
     )
     s.add_argument("--chunk", type=_positive, default=25, help="frames per chunk (memory)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -91,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--profiles",
         action="store_true",
-        help="keep each frame's complex range profile in the map (for --method focus)",
+        help="keep each frame's complex range profile in the map (--method focus, coherent)",
     )
     c.add_argument("--chunk", type=_positive, default=25, help="frames per chunk (memory)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -99,12 +99,13 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
     e.add_argument(
         "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus"),
+        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
         default="morph",
         help="matched: the beam-matched filter (maps only); fit/posterior refine the "
         "detections: the physics model on maps, the local model (estimators.local_fit) on "
         "images; focus: the fit, its azimuths focused by the rotor arm's synthetic aperture "
-        "(maps with complex profiles)",
+        "(maps with complex profiles); coherent: the focus, plus the targets the profiles' "
+        "phase detects that the map's magnitude misses",
     )
     e.add_argument("--out", required=True, type=Path, help="detections.csv (a PNG goes beside it)")
     e.add_argument(
@@ -148,7 +149,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, type=Path, help="output folder")
     t.add_argument(
         "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus"),
+        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
         default="morph",
     )
     t.add_argument(

@@ -253,7 +253,8 @@ def _looks_like_packets(head: np.ndarray) -> bool:
 
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus")
+METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent")
+PHASE_METHODS = ("focus", "coherent")  # the methods that need the map's complex profiles
 
 
 def estimate_file(
@@ -300,14 +301,16 @@ def estimate_file(
             f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
             "corner plot yet"
         )
-    if glint is not None and (suffix != ".nc" or method not in ("fit", "posterior", "focus")):
+    if glint is not None and (
+        suffix != ".nc" or method not in ("fit", "posterior", *PHASE_METHODS)
+    ):
         raise ValueError(
-            f"--glint is for maps (.nc) with --method fit, posterior or focus (got {src.name} with "
-            f"--method {method})"
+            f"--glint is for maps (.nc) with --method fit, posterior, focus or coherent (got "
+            f"{src.name} with --method {method})"
         )
-    if method == "focus" and suffix != ".nc":
+    if method in PHASE_METHODS and suffix != ".nc":
         raise ValueError(
-            f"--method focus is for maps (.nc) with complex profiles (`rotsim process "
+            f"--method {method} is for maps (.nc) with complex profiles (`rotsim process "
             f"--profiles` or `rotsim simulate --profiles`): {src.name} is an image, with no phase"
         )
     if method == "matched" and suffix != ".nc":
@@ -319,9 +322,9 @@ def estimate_file(
     if background is not None:
         if suffix != ".nc" or method == "morph":
             raise ValueError(
-                "--background is for maps (.nc) with --method cfar, matched, fit, posterior or "
-                f"focus (got {src.name} with --method {method}): the paper's method has no such "
-                "step"
+                "--background is for maps (.nc) with --method cfar, matched, fit, posterior, "
+                f"focus or coherent (got {src.name} with --method {method}): the paper's method "
+                "has no such step"
             )
         empty = load_map(background)
     paths: dict[str, Path] = {}
@@ -364,7 +367,7 @@ def estimate_file(
             from estimators.morph import detect_map
 
             det = detect_map(ds, known_count=known_count)
-        elif method in ("fit", "posterior", "focus"):
+        elif method in ("fit", "posterior", *PHASE_METHODS):
             from estimators.refine import detect_refined
 
             corner_png = (

@@ -106,7 +106,7 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     args = ["estimate", str(tmp_path / "m.nc"), "--method", "cfar", "--glint", "0.03", "0.03"]
     assert main([*args, "--out", str(tmp_path / "c.csv")]) == 2
     err = capsys.readouterr().err
-    assert "--glint is for maps (.nc) with --method fit, posterior or focus" in err
+    assert "--glint is for maps (.nc) with --method fit, posterior, focus or coherent" in err
     assert not (tmp_path / "c.csv").exists()
     # an image is fitted in dB: without the colour bar's values the error says what to give
     img = tmp_path / "fig.png"
@@ -193,9 +193,11 @@ rcs_dbsm = -5.0
 
 
 def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
-    """A user's path: a capture's map with its complex profiles, then --method focus: the
-    fit's azimuths kept in angle_fit_deg, the focused ones within 1 deg of the measurable
-    truth; a map without profiles and an image are refused in one line, nothing written."""
+    """A user's path: a capture's map with its complex profiles, then --method coherent (the
+    focus, and the phase's own detections after it): the fit's azimuths kept in
+    angle_fit_deg, the focused ones within 1 deg of the measurable truth, each target found
+    once, by the map; a map without profiles and an image are refused in one line, nothing
+    written."""
     import pandas as pd
 
     scene = tmp_path / "scene.toml"
@@ -204,17 +206,23 @@ def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
     args = ["simulate", str(scene), "--out", str(out), "--profiles", "--no-bin", "--quiet"]
     assert main(args) == 0
     det_csv = tmp_path / "det.csv"
-    args = ["estimate", str(out / "map.nc"), "--method", "focus", "--out", str(det_csv)]
+    args = ["estimate", str(out / "map.nc"), "--method", "coherent", "--out", str(det_csv)]
     assert main(args) == 0
     det = pd.read_csv(det_csv)
-    assert {"angle_fit_deg", "focus_deflection", "focus_ok"} <= set(det.columns)
+    assert {"angle_fit_deg", "focus_deflection", "focus_ok", "detected_by"} <= set(det.columns)
+    # the phase's rows (the site's bright static returns: no background given) come after
+    by = det["detected_by"].tolist()
+    assert set(by) <= {"map", "phase"} and by == sorted(by), by
+    phase = det[det["detected_by"] == "phase"]
+    assert (phase["result"] == -1).all() and not phase["fit_ok"].any()
     truth = tomllib.loads((out / "scene.toml").read_text())["target"]
     for t in truth:
         r, a = t["measurable_range_m"], t["measurable_angle_deg"]
-        near = det[(abs(det["range_m"] - r) < 0.3) & (abs(det["angle_fit_deg"] - a) < 10.0)]
+        near = det[(abs(det["range_m"] - r) < 0.3) & (abs(det["angle_deg"] - a) < 10.0)]
         assert len(near) == 1, (t["name"], det.to_string())
         row = near.iloc[0]
         assert bool(row["focus_ok"]) and abs(row["angle_deg"] - a) < 1.0, (t["name"], row)
+        assert row["detected_by"] == "map", (t["name"], row)
     # the same sweep without profiles: refused before any fitting, nothing written
     sim = load_map(out / "map.nc")
     from rotsim.dataset import save_map
@@ -227,3 +235,6 @@ def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
     args = ["estimate", str(out / "map.png"), "--method", "focus", "--out", str(bad)]
     assert main(args) == 2
     assert "--method focus is for maps (.nc)" in capsys.readouterr().err and not bad.exists()
+    args = ["estimate", str(out / "map.png"), "--method", "coherent", "--out", str(bad)]
+    assert main(args) == 2
+    assert "--method coherent is for maps (.nc)" in capsys.readouterr().err and not bad.exists()

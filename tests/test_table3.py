@@ -242,7 +242,7 @@ def test_background_is_refused_for_the_morphological_method(tmp_path):
 def test_glint_prior_is_refused_for_methods_without_intervals(tmp_path):
     for method in ("morph", "cfar"):
         with pytest.raises(
-            ValueError, match=f"--glint is for the fit, the posterior and the focus, not {method}"
+            ValueError, match=f"--glint is for fit, posterior, focus and coherent, not {method}"
         ):
             run(
                 tmp_path / "out",
@@ -289,7 +289,7 @@ def test_estimate_cli_errors(tmp_path, capsys):
 
 
 def test_leakage_is_checked_and_refused_for_methods_without_a_model(tmp_path):
-    message = "--leakage is for the fit, the posterior and the focus, not cfar"
+    message = "--leakage is for fit, posterior, focus and coherent, not cfar"
     with pytest.raises(ValueError, match=message):
         run(tmp_path / "out", method="cfar", source="map", leakage="coherent", progress=False)
     with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):

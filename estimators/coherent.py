@@ -1,0 +1,434 @@
+"""Targets the magnitude map misses, detected on the complex profiles' phase (CLEAN on the focus).
+
+A magnitude map averages the chirps' and frames' magnitudes, so a weak echo sinks under the
+noise's Rice floor. The profiles (:func:`rotsim.dataset.profiles`) keep the phase: matched to
+the rotor arm's phase history (:mod:`estimators.focus`), the frames of a beam add coherently.
+On Table 2's sweeps 35 of the 39 targets the fit misses stand above noise's largest focused
+value over a whole map (``python -m experiments.coherent``).
+
+The detector, in the whitened profiles (each range bin over its noise floor, :func:`noise_floor`;
+the empty site's profiles subtracted when given):
+
+- The statistic. At each azimuth of the sweep (0.25 deg apart, the far field's steering) each
+  receiver's bins are correlated with the arm's phase history (``y_jk = s_j^H z_jk / |s_j|``),
+  then matched in range: for a tone ``delta`` bins off bin ``b``, ``sum_j |g^H y_j|^2`` over the
+  7 bins about ``b``, with ``g = C^-1 h / sqrt(h^H C^-1 h)``, ``h`` the Hann window's
+  transform of the tone and ``C`` the bins' noise correlation the window makes (-0.67 and
+  0.17 for bins one and two apart). On noise each is a Gamma variable of shape ``rx`` and
+  scale 1 (tested); a tone gives 86-89% of its unwindowed energy, against 61-66% in its own
+  bin. The largest over ``delta`` in quarter bins is taken.
+- The threshold: the Gamma's ``1 - pfa / cells`` quantile (:func:`threshold`), ``cells`` the
+  bins scanned times the 4 offsets times the sweep over the focus's half-power width (``2 x``
+  :func:`estimators.focus.resolution_deg`): a false alarm probability of at most ``pfa`` per
+  map from noise (Bonferroni; on Table 2's maps 22.6 for ``pfa = 0.01``).
+- CLEAN: the largest value left is a component if it passes. Its azimuth is refined (0.01 deg
+  and a parabola, the exact near-field path at its bin's range, 3 bins), its range offset and
+  the receivers' amplitudes fitted (below), and the point's whole response (the steering times
+  the window's transform of the tone, over ``+-6`` bins) is subtracted from the profiles; the
+  bins it reaches are scanned again. Until nothing passes, or ``max_components``.
+- Components closer than ``merge_m`` (Cartesian, single linkage) are one object: a car's
+  faces and what CLEAN leaves about a strong echo. An object linked to a ``known`` detection
+  (the fit's) is that detection and is dropped; the others are returned.
+- Each new object's position is its strongest component's. The azimuth and its SD are the
+  focus's (:func:`estimators.focus.focus_detections`: its Cramer-Rao bound) on the profiles
+  with every other component removed. The range is the maximum likelihood of a tone between
+  bins, ``y_jk = c_j h_k(delta)`` over the 7 bins with the correlated noise and the
+  amplitudes ``c_j`` free; its SD is that model's Cramer-Rao bound. The RCS is ``|c|^2``, less
+  its noise, over the radar equation's amplitude for 1 m^2 at that range on the beam's peak
+  (in azimuth and elevation), the IF chain's gain and high-pass response included.
+
+What it needs: the focus's assumptions (still targets over the beam's dwell; see
+:mod:`estimators.focus`) and noise alone in most of each bin's frames (the whitening's
+median). What it cannot do: tell a weak target from a strong one's residue closer than
+``merge_m``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import xarray as xr
+from scipy import special
+
+from estimators.focus import _correlate, _focus_one, _moving, _steering, resolution_deg
+from rotsim import config as cfgmod
+from rotsim import echoes as echomod
+from rotsim import glint as glintmod
+from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.maps import REFERENCE_ZERO
+from rotsim.signal import Radar
+
+__all__ = ["COHERENT_COLUMNS", "detect_coherent", "noise_floor", "threshold"]
+
+COHERENT_COLUMNS = [
+    "range_m",
+    "angle_deg",
+    "range_sd",
+    "angle_sd",
+    "rcs_dbsm",
+    "statistic",
+    "focus_deflection",
+    "components",
+]
+_STEP_DEG = 0.25  # the scan's grid: a fifth of the focus's half-width
+_FINE_DEG = 0.01
+_CLEAN_BINS = 3  # each side: the Hann window's main lobe (2 bins) and first side lobe
+_MODEL_BINS = 6  # each side: a point's response CLEAN subtracts (side lobes under -50 dB past)
+_FLOOR_BINS = 8  # the noise floor's running median, each side: over a car's 4.5 m
+_RANGE_GRID = np.linspace(-1.0, 1.0, 401)  # the tone's offset from its bin, in bins
+_OFFSETS = (-0.5, -0.25, 0.0, 0.25)  # the matched filters' offsets: every quarter bin
+
+
+def threshold(rx: int, cells: float, pfa: float) -> float:
+    """The statistic's threshold for a false alarm probability ``pfa`` over ``cells``
+    independent cells of noise alone: the Gamma(``rx``, 1) quantile at ``1 - pfa / cells``.
+
+    Examples
+    --------
+    >>> round(threshold(4, 1.0, math.exp(-10.0) * (1 + 10 + 50 + 1000 / 6)), 6)
+    10.0
+    """
+    if not (isinstance(rx, int) and rx >= 1):
+        raise ValueError(f"rx is {rx!r}, expected an int >= 1")
+    if not (math.isfinite(cells) and cells >= 1.0):
+        raise ValueError(f"cells is {cells!r}, expected a count >= 1")
+    if not (0.0 < pfa < 1.0):
+        raise ValueError(f"pfa is {pfa!r}, expected a probability in (0, 1)")
+    return float(special.gammainccinv(rx, pfa / cells))
+
+
+def detect_coherent(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    background: xr.Dataset | None = None,
+    known: pd.DataFrame | None = None,
+    pfa: float = 0.01,
+    merge_m: float = 3.0,
+    min_range_m: float | None = None,
+    max_components: int = 1000,
+) -> pd.DataFrame:
+    """Objects on the map's complex profiles that no ``known`` detection explains (module
+    docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A map with ``profile`` (:func:`rotsim.maps.range_angle_map` with ``profiles=True``).
+    radar : Radar, optional
+        The radar; default the map's configuration with the default beam.
+    background : xarray.Dataset, optional
+        The empty site's map, same sweep, with profiles: subtracted as complex profiles.
+    known : pandas.DataFrame, optional
+        ``range_m`` and ``angle_deg`` of detections already made (the fit's): objects linked
+        to one are not returned.
+    pfa : float
+        False alarm probability per map from noise alone (default 0.01).
+    merge_m : float
+        Components closer than this (m, in the plane) are one object (default 1.5: a car's
+        faces, under the 4-5 m between Table 2's targets).
+    min_range_m : float, optional
+        The nearest range scanned; default the authors' 24th bin (the leakage's side lobes).
+    max_components : int
+        CLEAN's most components (default 1000); ``attrs["exhausted"]`` says it stopped there.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`COHERENT_COLUMNS`, a row per new object, strongest first: slant range (m) and
+        azimuth (deg), their Cramer-Rao SDs, RCS (dBsm), the whitened statistic of its
+        strongest component, the focus's deflection and the count of its components.
+        ``attrs``: ``threshold``, ``cells``, ``components`` (all, known ones included) and
+        ``exhausted``.
+
+    Examples
+    --------
+    >>> import equinox as eqx, jax
+    >>> from rotsim import maps, signal
+    >>> from rotsim.config import RadarConfig
+    >>> from rotsim.targets import PointTarget, scene_scatterers
+    >>> radar = signal.with_config(signal.Radar(), RadarConfig(start_deg=60.0, fov_deg=60.0,
+    ...                                                        frames=267, chirps=16))
+    >>> radar = eqx.tree_at(lambda r: r.clutter, radar, signal.no_clutter())  # a bare site
+    >>> scat = scene_scatterers([PointTarget(8.0, 75.0, rcs_dbsm=-25.0),
+    ...                          PointTarget(12.0, 100.0, rcs_dbsm=0.0)])
+    >>> ds = maps.range_angle_map(signal.simulate(radar, scat, jax.random.key(1)),
+    ...                           radar.config, profiles=True)
+    >>> found = detect_coherent(ds, radar=radar,
+    ...                         known=pd.DataFrame({"range_m": [12.0], "angle_deg": [100.0]}))
+    >>> len(found), bool(abs(found.range_m[0] - 8.0) < 0.1), bool(abs(found.angle_deg[0] - 75) < 1)
+    (1, True, True)
+    """
+    for name, v in (("pfa", pfa), ("merge_m", merge_m)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+            raise ValueError(f"{name} is {v!r}, expected a positive number")
+    if not pfa < 1.0:
+        raise ValueError(f"pfa is {pfa!r}, expected a probability in (0, 1)")
+    if not (isinstance(max_components, int) and max_components >= 1):
+        raise ValueError(f"max_components is {max_components!r}, expected an int >= 1")
+    if known is not None:
+        if not isinstance(known, pd.DataFrame):
+            raise TypeError(f"known is a {type(known).__name__}, expected a DataFrame")
+        for col in ("range_m", "angle_deg"):
+            if col not in known.columns:
+                raise ValueError(f"known has no column {col!r}: expected range_m and angle_deg")
+    z = _moving(ds, background)
+    if radar is None:
+        from estimators.fit import map_radar
+
+        radar = map_radar(ds, None)
+    cfg = radar.config
+    frame_rad = np.radians(ds["frame_deg"].values)
+    bin_m = np.asarray(ds["bin_m"].values, float)
+    step_m = float(bin_m[1] - bin_m[0])
+    nb = z.shape[2]
+    first = REFERENCE_ZERO if min_range_m is None else int(math.ceil(min_range_m / step_m))
+    if not (isinstance(min_range_m, int | float | None)) or not (
+        _MODEL_BINS <= first < nb - _MODEL_BINS
+    ):
+        raise ValueError(
+            f"min_range_m is {min_range_m!r}, expected a range from {bin_m[_MODEL_BINS]:.2f} "
+            f"to {bin_m[nb - _MODEL_BINS - 1]:.1f} m (a point's response needs "
+            f"{_MODEL_BINS} bins on each side)"
+        )
+    last = nb - _MODEL_BINS  # a component needs its response's bins on both sides
+    lo = float(cfg.start_deg)
+    hi = lo + float(cfg.direction) * float(cfg.fov_deg)
+    grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, _STEP_DEG)
+    # Bonferroni over the bins, their offsets and the azimuths the focus resolves
+    beams = abs(hi - lo) / (2.0 * resolution_deg(radar))
+    cells = max((last - first) * len(_OFFSETS) * beams, 1.0)
+    thr = threshold(cfg.rx, cells, pfa)
+
+    scale = np.sqrt(noise_floor(z))
+    zw = z / scale[None, None, :]  # whitened; components are subtracted from it
+    s_far = _steering(radar, frame_rad, np.radians(grid), 1e3)
+    _, corr_all, norm_far = _correlate(s_far, zw)
+    y = corr_all / np.sqrt(norm_far)[..., None]  # (angles, rx, bins): unit noise per bin
+    taps = _filters(cfg.samples)
+    t = np.zeros((len(grid), nb))
+    t[:, first:last] = _matched(y, taps, first, last)
+
+    comps = []  # per component: bin, azimuth (deg), statistic, offset, its SD, amplitudes
+    exhausted = False
+    m = _MODEL_BINS
+    while True:
+        ia, ib = (int(v) for v in np.unravel_index(int(np.argmax(t)), t.shape))
+        value = float(t[ia, ib])
+        if value < thr:
+            break
+        if len(comps) == max_components:
+            exhausted = True
+            break
+        r_b = float(bin_m[ib])
+        az = _refine(radar, frame_rad, zw[:, :, ib - 1 : ib + 2], float(grid[ia]), r_b)
+        s = _steering(radar, frame_rad, np.radians([az]), r_b)[0]  # (rx, frames)
+        near = slice(ib - _CLEAN_BINS, ib + _CLEAN_BINS + 1)
+        _, corr, norm = _correlate(s[None], zw[:, :, near])
+        # the tone between bins, in the bins' common unit (the whitening undone about it)
+        amp = corr[0] / norm[0][:, None] * (scale[near] / scale[ib])[None, :]
+        delta, delta_sd, c, var = _range_fit(cfg, amp, norm[0])
+        comps.append((int(ib), az, value, delta, delta_sd, c, var))
+        # CLEAN: the point's response, the tone's window over +-m bins, out of the profiles
+        wide = slice(ib - m, ib + m + 1)
+        tone = c[:, None] * _tone(cfg.samples, delta, m)[None, :] * (scale[ib] / scale[wide])
+        zw[:, :, wide] -= tone[:, None, :] * s[:, :, None]
+        y[:, :, wide] = _correlate(s_far, zw[:, :, wide])[1] / np.sqrt(norm_far)[..., None]
+        # the statistic of every bin whose filter reaches the bins changed
+        lo_b, hi_b = max(ib - m - _CLEAN_BINS, first), min(ib + m + _CLEAN_BINS + 1, last)
+        t[:, lo_b:hi_b] = _matched(y, taps, lo_b, hi_b)
+
+    objects = _group(comps, bin_m, known, merge_m)
+    rows = []
+    beam_sd = math.degrees(glintmod.beam_sigma_rad(radar.beam))
+    for members in objects:
+        ib, az, value, delta, delta_sd, c, var = comps[members[0]]  # the strongest
+        # the focus on the profiles with every other component removed (this one put back)
+        wide = slice(ib - m, ib + m + 1)
+        zk = zw.copy()
+        s = _steering(radar, frame_rad, np.radians([az]), float(bin_m[ib]))[0]
+        tone = c[:, None] * _tone(cfg.samples, delta, m)[None, :] * (scale[ib] / scale[wide])
+        zk[:, :, wide] += tone[:, None, :] * s[:, :, None]
+        zk = zk * scale[None, None, :]
+        est, sd, defl, _, ok = _focus_one(
+            radar, frame_rad, zk, float(bin_m[ib]), az, step_m, 1, 2.0 * _STEP_DEG, beam_sd
+        )
+        rng = (ib + delta) * step_m
+        # the echo's power, less the noise's share of |c|^2
+        power = max(float(np.mean(np.abs(c) ** 2 - var)), float(np.mean(var)) * 1e-3)
+        amp_counts = math.sqrt(power) * float(scale[ib])
+        rows.append(
+            {
+                "range_m": rng,
+                "angle_deg": est if ok else az,
+                "range_sd": delta_sd * step_m,
+                "angle_sd": sd,
+                "rcs_dbsm": 20.0 * math.log10(amp_counts / _unit_amplitude(radar, rng)),
+                "statistic": value,
+                "focus_deflection": defl,
+                "components": len(members),
+            }
+        )
+    out = pd.DataFrame(rows, columns=COHERENT_COLUMNS)
+    out.attrs.update(
+        {"threshold": thr, "cells": cells, "components": len(comps), "exhausted": exhausted}
+    )
+    return out
+
+
+def noise_floor(z: np.ndarray, half: int = _FLOOR_BINS) -> np.ndarray:
+    """Each bin's noise variance in profiles ``z`` (rx, frames, bins): the median of ``|z|^2``
+    over its frames and receivers over ``ln 2`` (an exponential's median), then the running
+    median over ``+-half`` bins, so that a strong echo filling many of its bins' frames does
+    not raise them (the thermal floor changes slowly with range, through the IF's filters)."""
+    m = np.median(np.abs(z) ** 2, axis=(0, 1)) / math.log(2.0)
+    padded = np.pad(m, half, mode="reflect")
+    win = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+    out = np.median(win, axis=1)
+    return np.where(out > 0.0, out, np.inf)
+
+
+@functools.lru_cache(maxsize=8)
+def _filters(samples: int) -> np.ndarray:
+    """(offsets, bins): the range-matched filters over the CLEAN bins for a tone at offsets
+    ``-0.5, -0.25, 0, 0.25`` bins from the middle one, ``C^-1 h / sqrt(h^H C^-1 h)``: on
+    noise of unit variance per bin, correlated as the window makes it (``C``), each output's
+    ``|.|^2`` is a unit exponential, and a tone's holds 86-89% of its unwindowed energy (its
+    own bin 61-66%)."""
+    h, corr = _window_kernel(samples)
+    ci = np.linalg.inv(corr)
+    rows = [int(np.argmin(np.abs(_RANGE_GRID - d))) for d in _OFFSETS]
+    g = np.stack([ci @ h[i] for i in rows])
+    scale = np.sqrt(np.real(np.sum(h[rows].conj() * g, axis=1)))
+    return g / scale[:, None]
+
+
+def _matched(y: np.ndarray, taps: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """The statistic of bins ``lo:hi``: for each, the largest over the offsets of
+    ``sum_j |g^H y_j|^2`` over the CLEAN bins about it (a Gamma(rx, 1) variable on noise, for
+    each offset). ``y``: (angles, rx, bins), unit noise per bin."""
+    k = _CLEAN_BINS
+    win = np.lib.stride_tricks.sliding_window_view(y[:, :, lo - k : hi + k], 2 * k + 1, axis=2)
+    out = np.einsum("ok,arbk->oarb", taps.conj(), win)  # (offsets, angles, rx, bins)
+    return np.max(np.sum(np.abs(out) ** 2, axis=2), axis=0)
+
+
+def _refine(radar: Radar, frame_rad: np.ndarray, zw: np.ndarray, az: float, r: float) -> float:
+    """A grid azimuth refined to 0.01 deg and a parabola, with the near-field path at ``r``."""
+    fine = np.arange(az - _STEP_DEG, az + _STEP_DEG + 1e-9, _FINE_DEG)
+    v = np.sum(_correlate(_steering(radar, frame_rad, np.radians(fine), r), zw)[0], axis=(1, 2))
+    i = int(np.argmax(v))
+    if 0 < i < len(v) - 1:
+        den = v[i - 1] - 2.0 * v[i] + v[i + 1]
+        if den < 0.0:
+            return float(fine[i] + 0.5 * (v[i - 1] - v[i + 1]) / den * _FINE_DEG)
+    return float(fine[i])
+
+
+def _group(comps: list, bin_m: np.ndarray, known: pd.DataFrame | None, merge_m: float) -> list:
+    """Single linkage of the components (and the known detections) closer than ``merge_m``:
+    each group without a known detection, as its members' indices (strongest first)."""
+    pts = [
+        (bin_m[c[0]] * math.cos(math.radians(c[1])), bin_m[c[0]] * math.sin(math.radians(c[1])))
+        for c in comps
+    ]
+    n = len(pts)
+    if known is not None and len(known):
+        kr = known["range_m"].to_numpy(float)
+        ka = np.radians(known["angle_deg"].to_numpy(float))
+        good = np.isfinite(kr) & np.isfinite(ka)
+        pts += list(zip(kr[good] * np.cos(ka[good]), kr[good] * np.sin(ka[good]), strict=True))
+    if n == 0:
+        return []
+    xy = np.asarray(pts, float)
+    parent = list(range(len(xy)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    for i, j in zip(*np.nonzero(np.triu(d < merge_m, 1)), strict=True):
+        parent[root(int(i))] = root(int(j))
+    known_roots = {root(i) for i in range(n, len(xy))}
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        r = root(i)
+        if r not in known_roots:
+            groups.setdefault(r, []).append(i)
+    return sorted(groups.values(), key=lambda g: g[0])
+
+
+def _tone(samples: int, delta: float, half: int) -> np.ndarray:
+    """The Hann window's transform of a tone ``delta`` bins off the middle of ``2 half + 1``
+    bins (1 at a bin's centre): a point's response across the bins about its own."""
+    w = np.hanning(samples)
+    n = np.arange(samples)
+    x = delta - np.arange(-half, half + 1)
+    return np.exp(2j * np.pi * x[:, None] * n / samples) @ w / w.sum()
+
+
+@functools.lru_cache(maxsize=8)
+def _window_kernel(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """The Hann window's transform ``h(x)`` at a tone ``x`` bins off each of the CLEAN bins
+    (rows: ``_RANGE_GRID`` offsets; 1 at a bin's centre), and the bins' noise correlation."""
+    w = np.hanning(samples)
+    n = np.arange(samples)
+    k = np.arange(-_CLEAN_BINS, _CLEAN_BINS + 1)
+    x = _RANGE_GRID[:, None] - k[None, :]
+    h = np.exp(2j * np.pi * x[..., None] * n / samples) @ w / w.sum()
+    m = k[:, None] - k[None, :]
+    corr = np.exp(-2j * np.pi * m[..., None] * n / samples) @ (w**2) / np.sum(w**2)
+    return h, corr
+
+
+def _range_fit(
+    cfg: cfgmod.RadarConfig, amp: np.ndarray, norm: np.ndarray
+) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """The tone's offset (bins) from its bin by maximum likelihood, its Cramer-Rao SD, the
+    receivers' amplitudes (whitened) and their noise variances, from the focused amplitudes
+    ``amp`` (rx, bins) whose noise variance is ``1 / norm`` per receiver, correlated between
+    bins as the window makes it."""
+    h, corr = _window_kernel(cfg.samples)
+    ci = np.linalg.inv(corr)
+    hc = h.conj() @ ci  # (grid, bins): h^H C^-1
+    hch = np.real(np.sum(hc * h, axis=1))  # h^H C^-1 h
+    proj = hc @ amp.T  # (grid, rx)
+    like = np.sum(norm[None, :] * np.abs(proj) ** 2, axis=1) / hch
+    i = int(np.argmax(like))
+    step = _RANGE_GRID[1] - _RANGE_GRID[0]
+    delta = float(_RANGE_GRID[i])
+    if 0 < i < len(like) - 1:
+        den = like[i - 1] - 2.0 * like[i] + like[i + 1]
+        if den < 0.0:
+            delta += 0.5 * (like[i - 1] - like[i + 1]) / den * step
+    i = min(max(i, 1), len(like) - 2)
+    c = proj[i] / hch[i]  # (rx,), each with the noise variance 1 / (norm hch)
+    dh = (h[i + 1] - h[i - 1]) / (2.0 * step)
+    hh = float(np.real(hc[i] @ h[i]))
+    dd = float(np.real(dh.conj() @ ci @ dh))
+    cross = abs(dh.conj() @ ci @ h[i]) ** 2
+    fisher = 2.0 * float(np.sum(norm * np.abs(c) ** 2)) * (dd - cross / hh)
+    sd = 1.0 / math.sqrt(fisher) if fisher > 0.0 else math.inf
+    return delta, sd, c, 1.0 / (norm * hch[i])
+
+
+def _unit_amplitude(radar: Radar, range_m: float) -> float:
+    """The profiles' amplitude (counts) of 1 m^2 at ``range_m`` on the beam's peak: the radar
+    equation, the IF chain's gain and its high-pass response at the beat frequency."""
+    cfg = radar.config
+    slant = range_m  # the profiles' range is the slant range from the antenna
+    zero = jnp.zeros(())
+    g0 = float(radar.beam.gain(zero, zero))
+    one, r = jnp.ones(()), jnp.asarray(slant)
+    p = float(echomod.received_power(cfg, radar.beam, one, r, zero, zero)) / g0**2
+    volts = math.sqrt(p) * float(echomod.volts_per_root_watt(cfg))
+    beat = 2.0 * cfg.slope_hz_per_s * r / SPEED_OF_LIGHT
+    hpf = abs(complex(cfgmod.if_response(cfg, beat)))
+    return volts * float(echomod.counts_per_volt(cfg)) * hpf

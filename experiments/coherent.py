@@ -20,7 +20,8 @@ with fresh noise (``fold_in(key, NOISE_TAG)``). At each target's measurable rang
   24th, all azimuths of the sweep) on the second empty sweep less the first: the threshold a
   coherent detector would need over the whole map, for this case's noise.
 
-A probe for a coherent detector, not one: the truth tells it where to look. Writes
+A probe for a coherent detector, not one: the truth tells it where to look
+(:mod:`estimators.coherent` is the detector, told nothing). Writes
 ``coherent.csv`` (a row per target) atomically and prints it with a summary.
 """
 

@@ -62,7 +62,7 @@ from rotsim.constants import SPEED_OF_LIGHT
 from rotsim.maps import REFERENCE_ZERO
 from rotsim.signal import Radar
 
-__all__ = ["COHERENT_COLUMNS", "detect_coherent", "noise_floor", "threshold"]
+__all__ = ["COHERENT_COLUMNS", "check_options", "detect_coherent", "noise_floor", "threshold"]
 
 COHERENT_COLUMNS = [
     "range_m",
@@ -163,13 +163,7 @@ def detect_coherent(
     >>> len(found), bool(abs(found.range_m[0] - 8.0) < 0.1), bool(abs(found.angle_deg[0] - 75) < 1)
     (1, True, True)
     """
-    for name, v in (("pfa", pfa), ("merge_m", merge_m)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
-            raise ValueError(f"{name} is {v!r}, expected a positive number")
-    if not pfa < 1.0:
-        raise ValueError(f"pfa is {pfa!r}, expected a probability in (0, 1)")
-    if not (isinstance(max_components, int) and max_components >= 1):
-        raise ValueError(f"max_components is {max_components!r}, expected an int >= 1")
+    check_options(pfa=pfa, merge_m=merge_m, max_components=max_components)
     if known is not None:
         if not isinstance(known, pd.DataFrame):
             raise TypeError(f"known is a {type(known).__name__}, expected a DataFrame")
@@ -278,6 +272,22 @@ def detect_coherent(
         {"threshold": thr, "cells": cells, "components": len(comps), "exhausted": exhausted}
     )
     return out
+
+
+def check_options(
+    *, pfa: float = 0.01, merge_m: float = 3.0, max_components: int = 1000, **others
+) -> None:
+    """A clear error for a bad option of :func:`detect_coherent`, before any work is done."""
+    unknown = set(others) - {"min_range_m"}
+    if unknown:
+        raise TypeError(f"unknown option(s) {sorted(unknown)} of detect_coherent")
+    for name, v in (("pfa", pfa), ("merge_m", merge_m)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+            raise ValueError(f"{name} is {v!r}, expected a positive number")
+    if not pfa < 1.0:
+        raise ValueError(f"pfa is {pfa!r}, expected a probability in (0, 1)")
+    if not (isinstance(max_components, int) and max_components >= 1):
+        raise ValueError(f"max_components is {max_components!r}, expected an int >= 1")
 
 
 def noise_floor(z: np.ndarray, half: int = _FLOOR_BINS) -> np.ndarray:

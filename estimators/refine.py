@@ -78,14 +78,17 @@ def detect_refined(
     background: xr.Dataset | None = None,
     glint: Spread | None = None,
     leakage: str = "power",
+    coherent_options: dict | None = None,
 ) -> pd.DataFrame:
-    """Refine the detections of a map with ``method`` 'fit' or 'posterior'.
+    """Refine the detections of a map with ``method`` (:data:`METHODS`; module docstring).
 
     ``corner``/``corner_path``: with the posterior, write the corner plot of detection
     ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
     site without targets, held in the model (:func:`estimators.fit.fit_map`). ``glint``: a
     prior on the bodies' size; the 90% intervals then hold the glint of such bodies.
     ``leakage``: how an echo and the leakage's side lobe add (:func:`estimators.fit.fit_map`).
+    ``coherent_options``: for ``coherent``, :func:`estimators.coherent.detect_coherent`'s
+    options (``pfa``, ``merge_m``, ...).
 
     Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``,
     ``ess`` and ``chain_ok``; focus runs ``angle_fit_deg``, ``focus_deflection`` and
@@ -94,6 +97,12 @@ def detect_refined(
     """
     if method not in METHODS:
         raise ValueError(f"method is {method!r}, expected one of {METHODS}")
+    if coherent_options and method != "coherent":
+        raise ValueError(f"coherent_options are for method 'coherent', not {method!r}")
+    if coherent_options:
+        from estimators.coherent import check_options
+
+        check_options(**coherent_options)  # before the fit's minutes
     if method in ("focus", "coherent"):
         from rotsim.dataset import check_profiles
 
@@ -128,7 +137,9 @@ def detect_refined(
         focused = with_focus(fitted, ds, radar=radar, background=background, glint=glint)
         if method == "focus":
             return focused
-        return with_coherent(focused, ds, radar=radar, background=background, glint=glint)
+        return with_coherent(
+            focused, ds, radar=radar, background=background, glint=glint, **(coherent_options or {})
+        )
     if method == "fit" or sol.count == 0:
         return _with_glint(out, ds, radar, glint)
     from estimators.posterior import sample_posterior

@@ -144,6 +144,16 @@ def _parser() -> argparse.ArgumentParser:
         "subtract it, the fit and the posterior hold its static returns in their model",
     )
     _add_glint(e)
+    e.add_argument(
+        "--pfa",
+        type=float,
+        help="coherent: the false alarm probability per map from noise (default 0.01)",
+    )
+    e.add_argument(
+        "--merge-m",
+        type=float,
+        help="coherent: components closer than this (m) are one object (default 3, a car)",
+    )
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
@@ -248,6 +258,9 @@ def _estimate(args: argparse.Namespace) -> int:
         corner=args.corner,
         background=args.background,
         glint=_spread(args.glint),
+        coherent_options={
+            k: v for k, v in (("pfa", args.pfa), ("merge_m", args.merge_m)) if v is not None
+        },
     )
     for name, path in paths.items():
         print(f"{name}: {path}")
@@ -282,7 +295,8 @@ def _add_glint(parser: argparse.ArgumentParser) -> None:
         nargs=2,
         type=float,
         metavar=("LATERAL", "DEPTH"),
-        help="fit, posterior: a prior on the bodies' size, their scatterers' RMS spread across "
+        help="fit, posterior, focus, coherent: a prior on the bodies' size, their scatterers' "
+        "RMS spread across "
         "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
     )
 

@@ -269,6 +269,7 @@ def estimate_file(
     corner: int | None = None,
     background: str | os.PathLike[str] | None = None,
     glint=None,
+    coherent_options: dict | None = None,
 ) -> dict[str, Path]:
     """Detect targets on a map.nc or a figure image; write detections.csv and a PNG beside it.
 
@@ -283,7 +284,8 @@ def estimate_file(
     it, the fit and the posterior hold it in their model (:func:`estimators.fit.fit_map`).
     ``glint``: a :class:`rotsim.glint.Spread`, the bodies' size, for the fit's and the
     posterior's glint-aware intervals on maps. ``matched`` (the beam-matched filter) needs a
-    map: its template is the stored radar's response.
+    map: its template is the stored radar's response. ``coherent_options`` (``pfa``,
+    ``merge_m``) go to :func:`estimators.coherent.detect_coherent` with ``coherent``.
     A map without targets yields an empty table, not an error.
     """
     from rotsim.dataset import load_map
@@ -308,6 +310,9 @@ def estimate_file(
             f"--glint is for maps (.nc) with --method fit, posterior, focus or coherent (got "
             f"{src.name} with --method {method})"
         )
+    if coherent_options and method != "coherent":
+        given = ", ".join(f"--{k.replace('_', '-')}" for k in coherent_options)
+        raise ValueError(f"{given}: for --method coherent only (got --method {method})")
     if method in PHASE_METHODS and suffix != ".nc":
         raise ValueError(
             f"--method {method} is for maps (.nc) with complex profiles (`rotsim process "
@@ -380,6 +385,7 @@ def estimate_file(
                 corner_path=corner_png,
                 background=empty,
                 glint=glint,
+                coherent_options=coherent_options,
             )
             if corner_png is not None:
                 paths["corner"] = corner_png

@@ -238,3 +238,9 @@ def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
     args = ["estimate", str(out / "map.png"), "--method", "coherent", "--out", str(bad)]
     assert main(args) == 2
     assert "--method coherent is for maps (.nc)" in capsys.readouterr().err and not bad.exists()
+    # the detector's options: for coherent only, and checked before the fit
+    args = ["estimate", str(out / "map.nc"), "--out", str(bad), "--pfa", "0.1"]
+    assert main([*args, "--method", "focus"]) == 2
+    assert "--pfa: for --method coherent only" in capsys.readouterr().err and not bad.exists()
+    assert main([*args[:-1], "1.5", "--method", "coherent"]) == 2
+    assert "pfa is 1.5, expected a probability" in capsys.readouterr().err and not bad.exists()

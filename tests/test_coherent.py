@@ -17,7 +17,7 @@ import pytest
 from estimators import coherent, crb
 from rotsim import echoes, maps, signal
 from rotsim.config import RadarConfig
-from rotsim.targets import PointTarget, scene_scatterers
+from rotsim.targets import Car, PointTarget, scene_scatterers
 
 # the focus tests' sweep: 60 deg at the paper's 0.225 deg per frame, 16 chirps a frame
 CFG = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, chirps=16)
@@ -152,6 +152,21 @@ def test_a_point_the_map_cannot_detect_is_found_beside_a_known_strong_one():
         assert row.statistic > found.attrs["threshold"] and not found.attrs["exhausted"]
         z2 += [(dr / row.range_sd) ** 2, (da / row.angle_sd) ** 2]
     assert np.mean(z2) < 3.7, z2
+
+
+def test_a_cars_faces_are_grouped_with_its_known_detection():
+    """A car at 12 m seen obliquely, its empty site subtracted: CLEAN finds several of its
+    faces, and all of them join the known detection at its measurable position within the
+    default 3 m, so nothing new is reported; at 1 m some stand alone."""
+    car = Car(12.0, 90.0, heading_deg=120.0)
+    r0, a0 = (float(v[0]) for v in echoes.measurable(CFG, RADAR.beam, scene_scatterers([car])))
+    key = jax.random.key(2)
+    ds, bg = sweep_map([car], key), sweep_map([car], key, empty=True)
+    known = pd.DataFrame({"range_m": [r0], "angle_deg": [a0]})
+    found = coherent.detect_coherent(ds, radar=RADAR, background=bg, known=known)
+    assert len(found) == 0 and found.attrs["components"] >= 3, (found.attrs, found.to_string())
+    near = coherent.detect_coherent(ds, radar=RADAR, background=bg, known=known, merge_m=1.0)
+    assert len(near) >= 1
 
 
 def test_noise_alone_gives_nothing_and_the_refusals():

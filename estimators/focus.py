@@ -241,6 +241,7 @@ def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
     """The map's profiles (rx, frame, bin) less the background's and each bin's sweep mean."""
     ds = check_map(ds)
     z = profiles(ds)
+    lost = _lost_frames(ds)
     if background is not None:
         zb = profiles(check_map(background, "background"), "background")
         if zb.shape != z.shape or not np.allclose(
@@ -251,8 +252,18 @@ def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
                 "frame angles): expected the same sweep of the same site"
             )
         z = z - zb
+        lost = lost | _lost_frames(background)
     # what stays over the whole sweep is not a target the beam crosses (the leakage, its drift)
-    return z - z.mean(axis=1, keepdims=True)
+    z = z - z[:, ~lost].mean(axis=1, keepdims=True)
+    z[:, lost] = 0.0  # a frame whose every chirp was lost holds no measurement
+    return z
+
+
+def _lost_frames(ds: xr.Dataset) -> np.ndarray:
+    """The frames of a capture whose chirps were all lost (``chirps_used`` 0)."""
+    if "chirps_used" not in ds:
+        return np.zeros(ds.sizes["frame"], dtype=bool)
+    return np.asarray(ds["chirps_used"].values) == 0
 
 
 def scan(

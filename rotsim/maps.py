@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import xarray as xr
-from jaxtyping import Array, Complex, Float
+from jaxtyping import Array, Bool, Complex, Float
 
 from rotsim import config as cfgmod
 from rotsim import geometry
@@ -52,46 +52,66 @@ def window(name: str, n: int) -> np.ndarray:
     raise ValueError(f"window is {name!r}, expected one of {WINDOWS}")
 
 
+def _chirp_mean(v: Array, weight: Array | None) -> Array:
+    """The mean over chirps (axis 1) of ``v`` (n, chirps, rx, samples), over the chirps of
+    weight 1 only when ``weight`` (n, chirps) is given (a frame with none gives 0)."""
+    if weight is None:
+        return jnp.mean(v, axis=1)
+    w = weight.astype(jnp.float32)
+    total = jnp.sum(v * w[:, :, None, None], axis=1)
+    count = jnp.sum(w, axis=1)[:, None, None]
+    return total / jnp.where(count > 0, count, 1.0)
+
+
 @jax.jit
 def reference_frames(
     x: Complex[Array, "n chirps rx samples"],
+    chirp_ok: Bool[Array, "n chirps"] | None = None,
 ) -> Float[Array, "n rx samples"]:
     """The authors' per-frame range profile over all bins (before the 138/24 cut).
 
     ``|flip(fft(conj x))|[i] = |fft(x)|[(i + 1) mod N]``, and the flip commutes with the per-chirp
     maximum and the mean over chirps, so the bin shift is applied once to the mean profile.
+    ``chirp_ok``: the chirps to average (a lost chirp's zeros are left out; an all-zero chirp
+    counts 0, not NaN).
     """
     mag = jnp.abs(jnp.fft.fft(x, axis=-1))
-    prof = jnp.mean(mag / jnp.max(mag, axis=-1, keepdims=True), axis=1)
+    peak = jnp.max(mag, axis=-1, keepdims=True)
+    prof = _chirp_mean(mag / jnp.where(peak > 0, peak, 1.0), chirp_ok)
     return jnp.roll(prof, -1, axis=-1)
 
 
 @jax.jit
 def magnitude_frames(
     x: Complex[Array, "n chirps rx samples"],
+    chirp_ok: Bool[Array, "n chirps"] | None = None,
 ) -> Float[Array, "n rx samples"]:
     """The authors' steps without the per-chirp normalisation: mean |FFT| (ADC counts)."""
-    return jnp.roll(jnp.mean(jnp.abs(jnp.fft.fft(x, axis=-1)), axis=1), -1, axis=-1)
+    return jnp.roll(_chirp_mean(jnp.abs(jnp.fft.fft(x, axis=-1)), chirp_ok), -1, axis=-1)
 
 
 @jax.jit
 def calibrated_frames(
-    x: Complex[Array, "n chirps rx samples"], win: Float[Array, " samples"]
+    x: Complex[Array, "n chirps rx samples"],
+    win: Float[Array, " samples"],
+    chirp_ok: Bool[Array, "n chirps"] | None = None,
 ) -> Float[Array, "n rx samples"]:
     """Mean power over chirps per bin, normalised so a tone of amplitude A gives A^2."""
     spec = jnp.fft.fft(x * win, axis=-1) / jnp.sum(win)
-    return jnp.mean(spec.real**2 + spec.imag**2, axis=1)
+    return _chirp_mean(spec.real**2 + spec.imag**2, chirp_ok)
 
 
 @jax.jit
 def coherent_frames(
-    x: Complex[Array, "n chirps rx samples"], win: Float[Array, " samples"]
+    x: Complex[Array, "n chirps rx samples"],
+    win: Float[Array, " samples"],
+    chirp_ok: Bool[Array, "n chirps"] | None = None,
 ) -> Complex[Array, "n rx samples"]:
     """Chirp mean of each frame's windowed range spectrum, normalised so that a tone of
     amplitude A gives A: the phase the magnitudes drop, which the rotor arm turns from frame
     to frame (:mod:`estimators.focus`). Bin k is true range ``k x range_bin``."""
     spec = jnp.fft.fft(x * win, axis=-1) / jnp.sum(win)
-    return jnp.mean(spec, axis=1)
+    return _chirp_mean(spec, chirp_ok)
 
 
 def reference_axes(cfg: RadarConfig, keep: int = REFERENCE_KEEP) -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +167,7 @@ class MapAccumulator:
         self._win = jnp.asarray(window(window_name, cfg.samples), dtype=jnp.float32)
         self._out = np.zeros((self.total, cfg.rx, cfg.samples), dtype=np.float64)
         self._done = np.zeros(self.total, dtype=bool)
+        self._used = np.full(self.total, cfg.chirps, dtype=np.int32)  # chirps in each mean
         # the complex profiles (Hann-windowed whatever the mode: the phase is what they are for)
         self._hann = jnp.asarray(window("hann", cfg.samples), dtype=jnp.float32)
         self._keep = min(REFERENCE_KEEP, cfg.samples) if mode != "calibrated" else cfg.samples
@@ -154,27 +175,39 @@ class MapAccumulator:
             np.zeros((self.total, cfg.rx, self._keep), dtype=np.complex64) if profiles else None
         )
 
-    def add(self, start: int, x: np.ndarray | Array) -> None:
-        """Add the frames ``start .. start + len(x)`` (IF of shape (n, chirps, rx, samples))."""
+    def add(self, start: int, x: np.ndarray | Array, chirp_ok: np.ndarray | None = None) -> None:
+        """Add the frames ``start .. start + len(x)`` (IF of shape (n, chirps, rx, samples)).
+
+        ``chirp_ok`` (n, chirps): the chirps that arrived whole; the others (a capture's lost
+        packets, zero-filled) are left out of their frame's means, and the map counts them
+        (``chirps_used``, ``lost_chirps``)."""
         cfg = self.cfg
         shape = tuple(np.shape(x))
         if len(shape) != 4 or shape[1:] != (cfg.chirps, cfg.rx, cfg.samples):
             raise ValueError(
                 f"IF chunk has shape {shape}, expected (n, {cfg.chirps}, {cfg.rx}, {cfg.samples})"
             )
+        if chirp_ok is not None and np.shape(chirp_ok) != shape[:2]:
+            raise ValueError(
+                f"chirp_ok has shape {np.shape(chirp_ok)}, expected the chunk's {shape[:2]}"
+            )
         n = min(shape[0], self.total - start)
         if n <= 0:
             return
         xx = jnp.asarray(x[:n]).astype(jnp.complex64)
+        ok = None
+        if chirp_ok is not None and not np.all(chirp_ok[:n]):
+            ok = jnp.asarray(np.asarray(chirp_ok[:n], dtype=bool))
+            self._used[start : start + n] = np.sum(chirp_ok[:n], axis=1)
         if self.mode == "calibrated":
-            prof = calibrated_frames(xx, self._win)
+            prof = calibrated_frames(xx, self._win, ok)
         elif self.mode == "magnitude":
-            prof = magnitude_frames(xx)
+            prof = magnitude_frames(xx, ok)
         else:
-            prof = reference_frames(xx)
+            prof = reference_frames(xx, ok)
         self._out[start : start + n] = np.asarray(prof, dtype=np.float64)
         if self._prof is not None:
-            z = coherent_frames(xx, self._hann)
+            z = coherent_frames(xx, self._hann, ok)
             self._prof[start : start + n] = np.asarray(z)[:, :, : self._keep]
         self._done[start : start + n] = True
 
@@ -216,6 +249,9 @@ class MapAccumulator:
             if self.mode == "calibrated"
             else ("ADC counts x samples (|FFT|)" if self.mode == "magnitude" else "1"),
         }
+        lost = int(cfg.chirps * self.total - np.sum(self._used))
+        if lost:
+            attrs["lost_chirps"] = lost
         attrs.update(extra_attrs or {})
         ds = make_map(
             np.transpose(values, (1, 0, 2)),
@@ -226,6 +262,9 @@ class MapAccumulator:
             db=db,
             config=attrs,
         )
+        if lost:
+            # which frames' means left chirps out: a frame with none is no measurement
+            ds = ds.assign(chirps_used=(("angle",), self._used.copy()))
         if self._prof is None:
             return ds
         bins = np.arange(self._keep) * float(cfgmod.range_bin(cfg))

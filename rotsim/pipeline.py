@@ -192,10 +192,12 @@ def process_setup_capture(
         f"{4 if setup.complex_adc else 2} bytes = {fb} bytes per frame"
     )
     extra: dict[str, Any] = {"capture": [str(p) for p in files], "setup": setup.source}
+    lost: list[tuple[int, int]] = []  # the zero-filled spans (byte offset, length)
     if packets:
         total = setup.frames * fb if setup.frames else None
         stream, report = read_packets(files, packet_bytes=packet_bytes, total_bytes=total)
         extra["packets"] = str(report)
+        lost = list(report.gaps)
         if report.dropped:
             warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
 
@@ -233,13 +235,36 @@ def process_setup_capture(
         raise dca1000.CaptureError(f"frames is {n}, but the capture holds {whole} frames")
     cfg = setup.radar_config(base, frames=n)
     acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
+    chirp_ok = lost_chirps(lost, frames=n, chirps=setup.chirps, frame_nbytes=fb)
     with _progress(n, progress, "process") as bar:
         for start in range(0, n, chunk):
             stop = min(start + chunk, n)
             words = np.frombuffer(read(start * fb, stop * fb).tobytes(), dtype="<i2")
-            acc.add(start, decode_words(words, setup))
+            acc.add(start, decode_words(words, setup), chirp_ok[start:stop])
             bar.update(stop - start)
     return acc.finish(db=db, extra_attrs=extra)
+
+
+def lost_chirps(
+    gaps: Sequence[tuple[int, int]], *, frames: int, chirps: int, frame_nbytes: int
+) -> np.ndarray:
+    """(frames, chirps): False for every chirp a zero-filled span ``(byte offset, length)``
+    of the stream touches (frames and, within them, chirps lie back to back in a capture).
+
+    Examples
+    --------
+    >>> ok = lost_chirps([(100, 50)], frames=2, chirps=4, frame_nbytes=400)
+    >>> ok.astype(int).tolist()
+    [[1, 0, 1, 1], [1, 1, 1, 1]]
+    """
+    if frame_nbytes % chirps:
+        raise ValueError(f"frame_nbytes {frame_nbytes} is not a whole number of {chirps} chirps")
+    per = frame_nbytes // chirps
+    ok = np.ones(frames * chirps, dtype=bool)
+    for offset, length in gaps:
+        if length > 0:
+            ok[offset // per : (offset + length - 1) // per + 1] = False
+    return ok.reshape(frames, chirps)
 
 
 def _looks_like_packets(head: np.ndarray) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from estimators import coherent, crb
+from estimators import coherent, crb, focus
 from rotsim import echoes, maps, signal
 from rotsim.config import RadarConfig
 from rotsim.targets import Car, PointTarget, scene_scatterers
@@ -177,6 +177,12 @@ def test_noise_alone_gives_nothing_and_the_refusals():
     ds, bg = sweep_map(site, key, empty=True), sweep_map(site, key, empty=True, noise_tag=8)
     found = coherent.detect_coherent(ds, radar=RADAR, background=bg)
     assert len(found) == 0 and found.attrs["components"] == 0, found.to_string()
+    # frames whose every chirp a capture lost hold no measurement: zero, and still nothing
+    used = np.where(np.arange(ds.sizes["angle"]) % 50 == 7, 0, CFG.chirps)
+    lost = ds.assign(chirps_used=("angle", used))
+    z = focus._moving(lost, bg)
+    assert not z[:, used == 0].any() and z[:, used > 0].all()
+    assert len(coherent.detect_coherent(lost, radar=RADAR, background=bg)) == 0
     bad: list[tuple[dict[str, Any], str]] = [
         ({"pfa": 0.0}, "pfa is 0.0"),
         ({"pfa": 1.5}, "pfa is 1.5"),

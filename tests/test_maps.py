@@ -90,3 +90,37 @@ def test_xla_decoder_matches_numpy_reader(tmp_path, layout):
     cap = dca1000.open_capture(path, samples=256, chirps=4, rx=4, layout=layout)
     x = maps.decode_words(cap.read_words(0, 3), chirps=4, rx=4, samples=256, layout=layout)
     np.testing.assert_array_equal(np.asarray(x), cap.read())
+
+
+def test_lost_chirps_are_left_out_of_every_mean():
+    """A capture's zero-filled chirps (``chirp_ok`` False) are left out of their frame's
+    means in every mode and in the complex profiles: the frame equals the one made of the
+    chirps that arrived (the map of a 7-chirp configuration), nothing is NaN, a frame with no
+    chirp left is 0, and the map counts them (``chirps_used``, ``lost_chirps``)."""
+    import json
+
+    cfg = RadarConfig(samples=64, chirps=8, frames=6, fov_deg=30.0)
+    rng = np.random.default_rng(2)
+    x = rng.normal(0, 300, (6, 8, 4, 64)) + 1j * rng.normal(0, 300, (6, 8, 4, 64))
+    x[2, 3] = 0.0  # zero-filled
+    x[4] = 0.0
+    ok = np.ones((6, 8), dtype=bool)
+    ok[2, 3], ok[4] = False, False
+    seven = RadarConfig(samples=64, chirps=7, frames=6, fov_deg=30.0)
+    for mode in maps.MODES:
+        acc = maps.MapAccumulator(cfg, mode=mode, profiles=True)
+        acc.add(0, x, ok)
+        ds = acc.finish()
+        assert np.isfinite(ds["intensity"].values).all(), mode
+        assert ds["chirps_used"].values.tolist() == [8, 8, 7, 8, 0, 8]
+        assert json.loads(ds.attrs["config"])["lost_chirps"] == 9
+        assert not ds["intensity"].values[:, 4].any() and not ds["profile"].values[:, 4].any()
+        ref = maps.MapAccumulator(seven, mode=mode, profiles=True)
+        ref.add(0, np.delete(x, 3, axis=1))
+        r = ref.finish()
+        for var in ("intensity", "profile"):
+            np.testing.assert_allclose(
+                ds[var].values[:, 2], r[var].values[:, 2], rtol=1e-5, atol=1e-6, err_msg=mode
+            )
+    with pytest.raises(ValueError, match=r"chirp_ok has shape \(6, 7\)"):
+        maps.MapAccumulator(cfg).add(0, x, ok[:, :7])

@@ -338,6 +338,18 @@ def test_process_cli_with_setup_and_packets(tmp_path, capsys):
     np.testing.assert_allclose(
         ds["intensity"].values[:, good], intact["intensity"].values[:, good], rtol=1e-5
     )
+    # the lost bytes 7280-8735 are chirp 7 of frame 0 and chirp 0 of frame 1 (1024 bytes a
+    # chirp): left out of those frames' means, which are the authors' profile (numpy here)
+    # of the chirps that arrived
+    used = ds["chirps_used"].values
+    assert json.loads(ds.attrs["config"])["lost_chirps"] == 2
+    assert used.tolist() == [7, 7] + [8] * (SMALL.frames - 2)
+    for f, gone in ((0, 7), (1, 0)):
+        x = np.delete(iq[f], gone, axis=0)  # (chirps, rx, samples)
+        mag = np.abs(np.fft.fft(x, axis=-1))
+        prof = np.roll(np.mean(mag / mag.max(axis=-1, keepdims=True), axis=0), -1, axis=-1)
+        prof[:, :24] = 0.0
+        np.testing.assert_allclose(ds["intensity"].values[:, f], prof, rtol=1e-4, atol=1e-6)
     # without --packets the size is wrong and the error says what it looks like
     assert (
         main(["process", str(rec), "--setup", str(setup_path), "--out", str(out), "--quiet"]) == 2

@@ -74,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--packets",
         action="store_true",
-        help="the files keep DCA1000 packet headers: lost packets are zero-filled and reported",
+        help="the files keep DCA1000 packet headers: lost packets are zero-filled and reported, "
+        "and the chirps they touch left out of the means",
     )
     c.add_argument(
         "--packet-bytes",

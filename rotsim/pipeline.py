@@ -181,8 +181,9 @@ def process_setup_capture(
     direction; antenna gains). ``packets``: the files are packet recordings with DCA1000
     headers (:mod:`rotsim.io.packets`); dropped packets are zero-filled and reported in the
     map's ``packets`` attribute, and every chirp they touch is left out of its frame's means
-    (:func:`lost_chirps`; the map's ``chirps_used`` and ``lost_chirps``). The capture must hold whole frames, and exactly ``numFrames``
-    of them when the set-up gives a number (``frames`` reads the first ones only).
+    (:func:`lost_chirps`; the map's ``chirps_used`` and ``lost_chirps``). The capture must
+    hold whole frames, and exactly ``numFrames`` of them when the set-up gives a number
+    (``frames`` reads the first ones only).
     """
     files = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
     if not files:

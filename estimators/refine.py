@@ -212,13 +212,7 @@ def with_focus(
     f = focus_detections(ds, out, radar=radar, background=background)
     ok = f["focus_ok"].to_numpy(bool)
     sd = f["angle_sd"].to_numpy(float)
-    if glint is None:
-        scale = np.zeros(len(out))
-    else:
-        rng = out["range_m"].to_numpy(float)
-        rng = np.where(np.isfinite(rng) & (rng > 0.0), rng, np.nan)
-        # the classic glint: the focus undoes the arm's phase turn, not the body's extent
-        scale = np.degrees(glint.lateral_m / rng)
+    scale = _classic_glint_deg(glint, out["range_m"].to_numpy(float))
     half = glintmod.interval_halfwidth(np.where(ok, sd, 0.0), np.where(ok, scale, 0.0))
     a = f["angle_deg"].to_numpy(float)
     out["angle_deg"] = np.where(ok, a, out["angle_deg"])
@@ -255,11 +249,9 @@ def with_coherent(
     rng = new["range_m"].to_numpy(float)
     a, r_sd, a_sd = (new[c].to_numpy(float) for c in ("angle_deg", "range_sd", "angle_sd"))
     r_sd, a_sd = (np.where(np.isfinite(v), v, np.nan) for v in (r_sd, a_sd))
-    if glint is None:
-        a_scale, r_scale = np.zeros(len(new)), np.zeros(len(new))
-    else:
-        # as the focus's: the classic glint in azimuth, the body's depth in range
-        a_scale, r_scale = np.degrees(glint.lateral_m / rng), np.full(len(new), glint.depth_m)
+    # as the focus's: the classic glint in azimuth, the body's depth in range
+    a_scale = _classic_glint_deg(glint, rng)
+    r_scale = np.full(len(new), 0.0 if glint is None else glint.depth_m)
     a_half = glintmod.interval_halfwidth(a_sd, a_scale)
     r_half = glintmod.interval_halfwidth(r_sd, r_scale)
     rows = pd.DataFrame(
@@ -287,6 +279,15 @@ def with_coherent(
         }
     )
     return pd.concat([out, rows.reindex(columns=out.columns)], ignore_index=True)
+
+
+def _classic_glint_deg(glint: Spread | None, range_m: np.ndarray) -> np.ndarray:
+    """The classic glint's azimuth scale (deg), ``lateral / range``, where the focus holds:
+    it undoes the arm's phase turn, not the body's extent (0 without a prior)."""
+    if glint is None:
+        return np.zeros(len(range_m))
+    rng = np.where(np.isfinite(range_m) & (range_m > 0.0), range_m, np.nan)
+    return np.degrees(glint.lateral_m / rng)
 
 
 def _finite_sd(df: pd.DataFrame) -> pd.DataFrame:

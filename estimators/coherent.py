@@ -17,10 +17,12 @@ the empty site's profiles subtracted when given):
   0.17 for bins one and two apart). On noise each is a Gamma variable of shape ``rx`` and
   scale 1 (tested); a tone gives 86-89% of its unwindowed energy, against 61-66% in its own
   bin. The largest over ``delta`` in quarter bins is taken.
-- The threshold: the Gamma's ``1 - pfa / cells`` quantile (:func:`threshold`), ``cells`` the
-  bins scanned times the 4 offsets times the sweep over the focus's half-power width (``2 x``
-  :func:`estimators.focus.resolution_deg`): a false alarm probability of at most ``pfa`` per
-  map from noise (Bonferroni; on Table 2's maps 22.6 for ``pfa = 0.01``).
+- The threshold: the Gamma's ``1 - pfa / cells`` quantile (:func:`threshold`), ``cells``
+  every cell tested: the bins scanned times the 4 offsets times the azimuths of the grid. That
+  bounds the false alarms from noise at ``pfa`` per map (Bonferroni; conservative, as
+  neighbouring cells correlate; on Table 2's maps 26.1 for ``pfa = 0.01``). One cell per
+  focus width (2 x :func:`estimators.focus.resolution_deg`) is too few: noise then passed
+  at about twice ``pfa``.
 - CLEAN: the largest value left is a component if it passes. Its azimuth is refined (0.01 deg
   and a parabola, the exact near-field path at its bin's range, 3 bins), its range offset and
   the receivers' amplitudes fitted (below), and the point's whole response (the steering times
@@ -29,7 +31,8 @@ the empty site's profiles subtracted when given):
 - Components closer than ``merge_m`` (Cartesian, single linkage) are one object: a car's
   faces and what CLEAN leaves about a strong echo. An object linked to a ``known`` detection
   (the fit's) is that detection and is dropped; the others are returned.
-- Each new object's position is its strongest component's. The azimuth and its SD are the
+- Each new object's position is its first component's (the one CLEAN found first, with the
+  largest statistic at the time). The azimuth and its SD are the
   focus's (:func:`estimators.focus.focus_detections`: its Cramer-Rao bound) on the profiles
   with every other component removed. The range is the maximum likelihood of a tone between
   bins, ``y_jk = c_j h_k(delta)`` over the 7 bins with the correlated noise and the
@@ -47,6 +50,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 
 import jax.numpy as jnp
 import numpy as np
@@ -54,7 +58,13 @@ import pandas as pd
 import xarray as xr
 from scipy import special
 
-from estimators.focus import _correlate, _focus_one, _moving, _steering, resolution_deg
+from estimators.focus import (
+    _correlate,
+    _focus_one,
+    _frame_angles,
+    _moving,
+    _steering,
+)
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
 from rotsim import glint as glintmod
@@ -129,8 +139,8 @@ def detect_coherent(
     pfa : float
         False alarm probability per map from noise alone (default 0.01).
     merge_m : float
-        Components closer than this (m, in the plane) are one object (default 1.5: a car's
-        faces, under the 4-5 m between Table 2's targets).
+        Components closer than this (m, in the plane) are one object (default 3: a car's
+        faces, under the 3.6 m at least between Table 2's targets).
     min_range_m : float, optional
         The nearest range scanned; default the authors' 24th bin (the leakage's side lobes).
     max_components : int
@@ -139,9 +149,9 @@ def detect_coherent(
     Returns
     -------
     pandas.DataFrame
-        :data:`COHERENT_COLUMNS`, a row per new object, strongest first: slant range (m) and
+        :data:`COHERENT_COLUMNS`, a row per new object in CLEAN's order: slant range (m) and
         azimuth (deg), their Cramer-Rao SDs, RCS (dBsm), the whitened statistic of its
-        strongest component, the focus's deflection and the count of its components.
+        first component, the focus's deflection and the count of its components.
         ``attrs``: ``threshold``, ``cells``, ``components`` (all, known ones included) and
         ``exhausted``.
 
@@ -163,7 +173,7 @@ def detect_coherent(
     >>> len(found), bool(abs(found.range_m[0] - 8.0) < 0.1), bool(abs(found.angle_deg[0] - 75) < 1)
     (1, True, True)
     """
-    check_options(pfa=pfa, merge_m=merge_m, max_components=max_components)
+    check_options(pfa=pfa, merge_m=merge_m, max_components=max_components, min_range_m=min_range_m)
     if known is not None:
         if not isinstance(known, pd.DataFrame):
             raise TypeError(f"known is a {type(known).__name__}, expected a DataFrame")
@@ -176,14 +186,12 @@ def detect_coherent(
 
         radar = map_radar(ds, None)
     cfg = radar.config
-    frame_rad = np.radians(ds["frame_deg"].values)
+    frame_rad = _frame_angles(ds, background)  # NaN where a frame was lost whole
     bin_m = np.asarray(ds["bin_m"].values, float)
     step_m = float(bin_m[1] - bin_m[0])
     nb = z.shape[2]
     first = REFERENCE_ZERO if min_range_m is None else int(math.ceil(min_range_m / step_m))
-    if not (isinstance(min_range_m, int | float | None)) or not (
-        _MODEL_BINS <= first < nb - _MODEL_BINS
-    ):
+    if not _MODEL_BINS <= first < nb - _MODEL_BINS:
         raise ValueError(
             f"min_range_m is {min_range_m!r}, expected a range from {bin_m[_MODEL_BINS]:.2f} "
             f"to {bin_m[nb - _MODEL_BINS - 1]:.1f} m (a point's response needs "
@@ -193,12 +201,13 @@ def detect_coherent(
     lo = float(cfg.start_deg)
     hi = lo + float(cfg.direction) * float(cfg.fov_deg)
     grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, _STEP_DEG)
-    # Bonferroni over the bins, their offsets and the azimuths the focus resolves
-    beams = abs(hi - lo) / (2.0 * resolution_deg(radar))
-    cells = max((last - first) * len(_OFFSETS) * beams, 1.0)
+    # Bonferroni over every cell tested: the bins, their offsets and the azimuths of the grid
+    # (neighbours correlate, so the bound is conservative; counting one cell per focus width
+    # instead let noise through at twice pfa)
+    cells = max((last - first) * len(_OFFSETS) * len(grid), 1.0)
     thr = threshold(cfg.rx, cells, pfa)
 
-    scale = np.sqrt(noise_floor(z))
+    scale = np.sqrt(noise_floor(z[:, np.isfinite(frame_rad)]))
     zw = z / scale[None, None, :]  # whitened; components are subtracted from it
     s_far = _steering(radar, frame_rad, np.radians(grid), 1e3)
     _, corr_all, norm_far = _correlate(s_far, zw)
@@ -240,7 +249,7 @@ def detect_coherent(
     rows = []
     beam_sd = math.degrees(glintmod.beam_sigma_rad(radar.beam))
     for members in objects:
-        ib, az, value, delta, delta_sd, c, var = comps[members[0]]  # the strongest
+        ib, az, value, delta, delta_sd, c, var = comps[members[0]]  # CLEAN's first
         # the focus on the profiles with every other component removed (this one put back)
         wide = slice(ib - m, ib + m + 1)
         zk = zw.copy()
@@ -251,7 +260,7 @@ def detect_coherent(
         est, sd, defl, _, ok = _focus_one(
             radar, frame_rad, zk, float(bin_m[ib]), az, step_m, 1, 2.0 * _STEP_DEG, beam_sd
         )
-        rng = (ib + delta) * step_m
+        rng = float(bin_m[ib]) + delta * step_m
         # the echo's power, less the noise's share of |c|^2
         power = max(float(np.mean(np.abs(c) ** 2 - var)), float(np.mean(var)) * 1e-3)
         amp_counts = math.sqrt(power) * float(scale[ib])
@@ -275,19 +284,33 @@ def detect_coherent(
 
 
 def check_options(
-    *, pfa: float = 0.01, merge_m: float = 3.0, max_components: int = 1000, **others
+    *,
+    pfa: float = 0.01,
+    merge_m: float = 3.0,
+    max_components: int = 1000,
+    min_range_m: float | None = None,
+    **others,
 ) -> None:
-    """A clear error for a bad option of :func:`detect_coherent`, before any work is done."""
-    unknown = set(others) - {"min_range_m"}
-    if unknown:
-        raise TypeError(f"unknown option(s) {sorted(unknown)} of detect_coherent")
-    for name, v in (("pfa", pfa), ("merge_m", merge_m)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+    """A clear error for a bad option of :func:`detect_coherent`, before any work is done
+    (``min_range_m``'s range is checked against the map's bins there)."""
+    if others:
+        raise TypeError(f"unknown option(s) {sorted(others)} of detect_coherent")
+    named = [("pfa", pfa), ("merge_m", merge_m)]
+    if min_range_m is not None:
+        named.append(("min_range_m", min_range_m))
+    for name, v in named:
+        if not (_real(v) and math.isfinite(v) and v > 0.0):
             raise ValueError(f"{name} is {v!r}, expected a positive number")
     if not pfa < 1.0:
         raise ValueError(f"pfa is {pfa!r}, expected a probability in (0, 1)")
-    if not (isinstance(max_components, int) and max_components >= 1):
+    if isinstance(max_components, bool) or not (
+        isinstance(max_components, numbers.Integral) and max_components >= 1
+    ):
         raise ValueError(f"max_components is {max_components!r}, expected an int >= 1")
+
+
+def _real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
 def noise_floor(z: np.ndarray, half: int = _FLOOR_BINS) -> np.ndarray:
@@ -341,7 +364,7 @@ def _refine(radar: Radar, frame_rad: np.ndarray, zw: np.ndarray, az: float, r: f
 
 def _group(comps: list, bin_m: np.ndarray, known: pd.DataFrame | None, merge_m: float) -> list:
     """Single linkage of the components (and the known detections) closer than ``merge_m``:
-    each group without a known detection, as its members' indices (strongest first)."""
+    each group without a known detection, as its members' indices (in CLEAN's order)."""
     pts = [
         (bin_m[c[0]] * math.cos(math.radians(c[1])), bin_m[c[0]] * math.sin(math.radians(c[1])))
         for c in comps

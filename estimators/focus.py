@@ -77,8 +77,11 @@ def _steering(
     antenna on the arm to a point at ``range_m`` and each azimuth, at the radar's height
     (exact, not the far field's ``-arm cos``: the arm's square over the range is 0.1-0.2 rad
     at 5-7 m), and the receivers' ``j d sin``. ``demean``: less its mean over the frames, as
-    the profiles are."""
+    the profiles are. A NaN frame angle is a lost frame (:func:`_frame_angles`): 0 there,
+    and left out of the mean."""
     cfg = radar.config
+    keep = np.isfinite(frame_rad)
+    frame_rad = np.where(keep, frame_rad, 0.0)
     off = frame_rad[None, :] - theta_rad[:, None]
     arm = float(cfg.arm_m)
     # the point seen from the antenna: its path and its azimuth off the boresight
@@ -99,7 +102,9 @@ def _steering(
     s = gain[:, None, :] * np.exp(1j * phase)
     # each bin's mean over the sweep is taken out of the profiles: so out of the steering too
     # (a constant per receiver and bin, a nuisance fitted with the amplitude)
-    return s - s.mean(axis=-1, keepdims=True) if demean else s
+    if demean:
+        s = s - s[..., keep].mean(axis=-1, keepdims=True)
+    return np.where(keep, s, 0.0)
 
 
 def _gain(radar: Radar, az: np.ndarray) -> np.ndarray:
@@ -222,7 +227,7 @@ def focus_detections(
         half_width_deg = beam_sd
     if not (math.isfinite(half_width_deg) and half_width_deg > 0.0):
         raise ValueError(f"half_width_deg is {half_width_deg!r}, expected a width > 0")
-    frame_rad = np.radians(ds["frame_deg"].values)
+    frame_rad = _frame_angles(ds, background)
     bin_m = ds["bin_m"].values
     step = bin_m[1] - bin_m[0]
     rows = []
@@ -240,10 +245,10 @@ def focus_detections(
 def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
     """The map's profiles (rx, frame, bin) less the background's and each bin's sweep mean."""
     ds = check_map(ds)
-    z = profiles(ds)
+    z = _finite(profiles(ds), "map")
     lost = _lost_frames(ds)
     if background is not None:
-        zb = profiles(check_map(background, "background"), "background")
+        zb = _finite(profiles(check_map(background, "background"), "background"), "background")
         if zb.shape != z.shape or not np.allclose(
             background["frame_deg"].values, ds["frame_deg"].values
         ):
@@ -257,6 +262,26 @@ def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
     z = z - z[:, ~lost].mean(axis=1, keepdims=True)
     z[:, lost] = 0.0  # a frame whose every chirp was lost holds no measurement
     return z
+
+
+def _finite(z: np.ndarray, name: str) -> np.ndarray:
+    bad = ~np.isfinite(z)
+    if bad.any():
+        r, f, b = (int(v[0]) for v in np.nonzero(bad))
+        raise ValueError(
+            f"{name}.profile holds {int(bad.sum())} non-finite values (the first at rx {r}, "
+            f"frame {f}, bin {b}): expected finite complex profiles"
+        )
+    return z
+
+
+def _frame_angles(ds: xr.Dataset, background: xr.Dataset | None = None) -> np.ndarray:
+    """Each frame's boresight (rad), NaN where the map's or the background's frame was lost
+    whole: :func:`_steering` leaves such frames out, as :func:`_moving` zeroes them."""
+    lost = _lost_frames(ds)
+    if background is not None:
+        lost = lost | _lost_frames(background)
+    return np.where(lost, np.nan, np.radians(ds["frame_deg"].values))
 
 
 def _lost_frames(ds: xr.Dataset) -> np.ndarray:
@@ -318,11 +343,11 @@ def scan(
 
         radar = map_radar(ds, None)
     cfg = radar.config
-    frame_rad = np.radians(ds["frame_deg"].values)
+    frame_rad = _frame_angles(ds, background)
     lo = float(cfg.start_deg)
     hi = lo + float(cfg.direction) * float(cfg.fov_deg)
     grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, step_deg)
-    sigma2 = np.median(np.abs(z) ** 2, axis=(0, 1)) / math.log(2.0)
+    sigma2 = np.median(np.abs(z[:, np.isfinite(frame_rad)]) ** 2, axis=(0, 1)) / math.log(2.0)
     zw = z / np.sqrt(np.where(sigma2 > 0.0, sigma2, np.inf))[None, None, :]
     s = _steering(radar, frame_rad, np.radians(grid), 1e3)
     t = np.sum(_correlate(s, zw)[0], axis=1)  # (angles, bins)

@@ -196,6 +196,7 @@ class MapAccumulator:
             return
         xx = jnp.asarray(x[:n]).astype(jnp.complex64)
         ok = None
+        self._used[start : start + n] = cfg.chirps
         if chirp_ok is not None and not np.all(chirp_ok[:n]):
             ok = jnp.asarray(np.asarray(chirp_ok[:n], dtype=bool))
             self._used[start : start + n] = np.sum(chirp_ok[:n], axis=1)

@@ -151,6 +151,16 @@ def test_a_point_the_map_cannot_detect_is_found_beside_a_known_strong_one():
         assert abs(row.rcs_dbsm + 27.0) < 2.0, (seed, row)
         assert row.statistic > found.attrs["threshold"] and not found.attrs["exhausted"]
         z2 += [(dr / row.range_sd) ** 2, (da / row.angle_sd) ** 2]
+        if seed == 0:
+            # the frames 70-80 deg lost whole, in the map and its background: left out of the
+            # statistic, the floor and CLEAN, the point is still one object of the same RCS
+            used = np.where(np.abs(ds["frame_deg"].values - 75.0) <= 5.0, 0, CFG.chirps)
+            assert (used == 0).sum() == 44
+            gone = [m.assign(chirps_used=("angle", used)) for m in (ds, bg)]
+            lost = coherent.detect_coherent(gone[0], radar=RADAR, background=gone[1], known=known)
+            assert len(lost) == 1 and lost.components[0] == 1, lost.to_string()
+            assert abs(lost.rcs_dbsm[0] - row.rcs_dbsm) < 1.0, (lost, row)
+            assert abs(lost.range_m[0] - r0) < 4.0 * lost.range_sd[0]
     assert np.mean(z2) < 3.7, z2
 
 
@@ -190,10 +200,19 @@ def test_noise_alone_gives_nothing_and_the_refusals():
         ({"max_components": 0}, "max_components is 0"),
         ({"min_range_m": 80.0}, "min_range_m is 80.0"),
         ({"known": pd.DataFrame({"range_m": [1.0]})}, "known has no column 'angle_deg'"),
+        ({"min_range_m": math.nan}, "min_range_m is nan, expected a positive number"),
+        ({"pfa": True}, "pfa is True"),
     ]
     for kw, msg in bad:
         with pytest.raises(ValueError, match=msg):
             coherent.detect_coherent(ds, radar=RADAR, background=bg, **kw)
+    assert len(coherent.detect_coherent(ds, radar=RADAR, background=bg, pfa=np.float32(0.01))) == 0
+    broken = ds.copy(deep=True)
+    broken["profile"].values[1, 20, 60, 0] = np.nan
+    with pytest.raises(
+        ValueError, match="1 non-finite values .the first at rx 1, frame 20, bin 60"
+    ):
+        coherent.detect_coherent(broken, radar=RADAR, background=bg)
     with pytest.raises(ValueError, match="no complex range profiles"):
         coherent.detect_coherent(ds.drop_vars(["profile"]), radar=RADAR)
 

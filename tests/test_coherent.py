@@ -51,6 +51,23 @@ def test_threshold_is_the_gamma_tail():
             coherent.threshold(*bad)
 
 
+def test_noise_passes_the_threshold_in_at_most_pfa_of_the_maps():
+    """White noise as the IF of 100 maps of a 30-deg sweep (seeded), detected with ``pfa =
+    0.2``: at most 20 of the maps hold a detection (Bonferroni over every cell tested;
+    counting one cell per focus width instead let about 30% through)."""
+    cfg = RadarConfig(start_deg=75.0, fov_deg=30.0, frames=133, chirps=4)
+    radar = signal.with_config(signal.Radar(), cfg)
+    rng = np.random.default_rng(8)
+    shape = (cfg.frames, cfg.chirps, cfg.rx, cfg.samples)
+    passed = 0
+    for _ in range(100):
+        acc = maps.MapAccumulator(cfg, profiles=True)
+        acc.add(0, (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * 30.0)
+        found = coherent.detect_coherent(acc.finish(), radar=radar, pfa=0.2)
+        passed += int(len(found) > 0)
+    assert passed <= 20, passed
+
+
 def _tone_bins(delta, amplitude, rng=None, sigma=0.0):
     """A tone at bin 40 + delta, Hann-windowed and transformed by numpy's FFT (the map's
     normalisation: a tone of amplitude A gives A at its bin), the 7 bins about bin 40, with

@@ -82,6 +82,7 @@ COHERENT_COLUMNS = [
     "rcs_dbsm",
     "statistic",
     "focus_deflection",
+    "focus_ok",
     "components",
 ]
 _STEP_DEG = 0.25  # the scan's grid: a fifth of the focus's half-width
@@ -151,7 +152,9 @@ def detect_coherent(
     pandas.DataFrame
         :data:`COHERENT_COLUMNS`, a row per new object in CLEAN's order: slant range (m) and
         azimuth (deg), their Cramer-Rao SDs, RCS (dBsm), the whitened statistic of its
-        first component, the focus's deflection and the count of its components.
+        first component, the focus's deflection and ``focus_ok`` (False: the focus found no
+        peak inside its window or a deflection under 25, and the azimuth is CLEAN's), and the
+        count of its components.
         ``attrs``: ``threshold``, ``cells``, ``components`` (all, known ones included) and
         ``exhausted``.
 
@@ -273,10 +276,11 @@ def detect_coherent(
                 "rcs_dbsm": 20.0 * math.log10(amp_counts / _unit_amplitude(radar, rng)),
                 "statistic": value,
                 "focus_deflection": defl,
+                "focus_ok": ok,
                 "components": len(members),
             }
         )
-    out = pd.DataFrame(rows, columns=COHERENT_COLUMNS)
+    out = pd.DataFrame(rows, columns=COHERENT_COLUMNS).astype({"focus_ok": bool})
     out.attrs.update(
         {"threshold": thr, "cells": cells, "components": len(comps), "exhausted": exhausted}
     )

@@ -274,7 +274,7 @@ def with_coherent(
             "fit_ok": False,
             "angle_fit_deg": np.nan,
             "focus_deflection": new["focus_deflection"].to_numpy(float),
-            "focus_ok": True,
+            "focus_ok": new["focus_ok"].to_numpy(bool),
             "detected_by": "phase",
         }
     )

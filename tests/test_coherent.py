@@ -165,7 +165,7 @@ def test_a_point_the_map_cannot_detect_is_found_beside_a_known_strong_one():
         row = found.iloc[0]
         dr, da = row.range_m - r0, row.angle_deg - a0
         assert abs(dr) < 4.0 * row.range_sd and abs(da) < 4.0 * row.angle_sd, (seed, row, r0, a0)
-        assert abs(row.rcs_dbsm + 27.0) < 2.0, (seed, row)
+        assert abs(row.rcs_dbsm + 27.0) < 2.0 and row.focus_ok, (seed, row)
         assert row.statistic > found.attrs["threshold"] and not found.attrs["exhausted"]
         z2 += [(dr / row.range_sd) ** 2, (da / row.angle_sd) ** 2]
         if seed == 0:

@@ -64,6 +64,7 @@ from estimators.focus import (
     _frame_angles,
     _moving,
     _steering,
+    _sweep_grid,
 )
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
@@ -201,9 +202,7 @@ def detect_coherent(
             f"{_MODEL_BINS} bins on each side)"
         )
     last = nb - _MODEL_BINS  # a component needs its response's bins on both sides
-    lo = float(cfg.start_deg)
-    hi = lo + float(cfg.direction) * float(cfg.fov_deg)
-    grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, _STEP_DEG)
+    grid = _sweep_grid(cfg, _STEP_DEG)
     # Bonferroni over every cell tested: the bins, their offsets and the azimuths of the grid
     # (neighbours correlate, so the bound is conservative; counting one cell per focus width
     # instead let noise through at twice pfa)
@@ -402,13 +401,17 @@ def _group(comps: list, bin_m: np.ndarray, known: pd.DataFrame | None, merge_m: 
     return sorted(groups.values(), key=lambda g: g[0])
 
 
-def _tone(samples: int, delta: float, half: int) -> np.ndarray:
-    """The Hann window's transform of a tone ``delta`` bins off the middle of ``2 half + 1``
-    bins (1 at a bin's centre): a point's response across the bins about its own."""
+def _hann_transform(samples: int, x: np.ndarray) -> np.ndarray:
+    """The Hann window's transform at a tone ``x`` bins off a bin (any shape; 1 at 0)."""
     w = np.hanning(samples)
     n = np.arange(samples)
-    x = delta - np.arange(-half, half + 1)
-    return np.exp(2j * np.pi * x[:, None] * n / samples) @ w / w.sum()
+    return np.exp(2j * np.pi * x[..., None] * n / samples) @ w / w.sum()
+
+
+def _tone(samples: int, delta: float, half: int) -> np.ndarray:
+    """A tone ``delta`` bins off the middle of ``2 half + 1`` bins: a point's response across
+    the bins about its own."""
+    return _hann_transform(samples, delta - np.arange(-half, half + 1))
 
 
 @functools.lru_cache(maxsize=8)
@@ -418,8 +421,7 @@ def _window_kernel(samples: int) -> tuple[np.ndarray, np.ndarray]:
     w = np.hanning(samples)
     n = np.arange(samples)
     k = np.arange(-_CLEAN_BINS, _CLEAN_BINS + 1)
-    x = _RANGE_GRID[:, None] - k[None, :]
-    h = np.exp(2j * np.pi * x[..., None] * n / samples) @ w / w.sum()
+    h = _hann_transform(samples, _RANGE_GRID[:, None] - k[None, :])
     m = k[:, None] - k[None, :]
     corr = np.exp(-2j * np.pi * m[..., None] * n / samples) @ (w**2) / np.sum(w**2)
     return h, corr

@@ -246,7 +246,6 @@ def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
     """The map's profiles (rx, frame, bin) less the background's and each bin's sweep mean."""
     ds = check_map(ds)
     z = _finite(profiles(ds), "map")
-    lost = _lost_frames(ds)
     if background is not None:
         zb = _finite(profiles(check_map(background, "background"), "background"), "background")
         if zb.shape != z.shape or not np.allclose(
@@ -257,7 +256,7 @@ def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:
                 "frame angles): expected the same sweep of the same site"
             )
         z = z - zb
-        lost = lost | _lost_frames(background)
+    lost = ~np.isfinite(_frame_angles(ds, background))
     # what stays over the whole sweep is not a target the beam crosses (the leakage, its drift)
     z = z - z[:, ~lost].mean(axis=1, keepdims=True)
     z[:, lost] = 0.0  # a frame whose every chirp was lost holds no measurement
@@ -344,9 +343,7 @@ def scan(
         radar = map_radar(ds, None)
     cfg = radar.config
     frame_rad = _frame_angles(ds, background)
-    lo = float(cfg.start_deg)
-    hi = lo + float(cfg.direction) * float(cfg.fov_deg)
-    grid = np.arange(min(lo, hi), max(lo, hi) + 1e-9, step_deg)
+    grid = _sweep_grid(cfg, step_deg)
     sigma2 = np.median(np.abs(z[:, np.isfinite(frame_rad)]) ** 2, axis=(0, 1)) / math.log(2.0)
     zw = z / np.sqrt(np.where(sigma2 > 0.0, sigma2, np.inf))[None, None, :]
     s = _steering(radar, frame_rad, np.radians(grid), 1e3)
@@ -360,6 +357,13 @@ def scan(
         coords={"angle_deg": ("angle", grid), "range_m": ("bin", ds["bin_m"].values)},
         attrs={"dof": cfg.rx * (2 * bins + 1), "quantity": "focused statistic / noise"},
     )
+
+
+def _sweep_grid(cfg: cfgmod.RadarConfig, step_deg: float) -> np.ndarray:
+    """The sweep's azimuths (deg), ``step_deg`` apart from its lower end, either direction."""
+    lo = float(cfg.start_deg)
+    hi = lo + float(cfg.direction) * float(cfg.fov_deg)
+    return np.arange(min(lo, hi), max(lo, hi) + 1e-9, step_deg)
 
 
 def _focus_one(

@@ -63,6 +63,7 @@ REFINED_COLUMNS = [
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
 METHODS = ("fit", "posterior", "focus", "coherent")
+PHASE_METHODS = ("focus", "coherent")  # the methods that need the map's complex profiles
 PHASE_RESULT = -1  # the result code of an object detected on the phase, with no fit
 
 
@@ -103,7 +104,7 @@ def detect_refined(
         from estimators.coherent import check_options
 
         check_options(**coherent_options)  # before the fit's minutes
-    if method in ("focus", "coherent"):
+    if method in PHASE_METHODS:
         from rotsim.dataset import check_profiles
 
         check_profiles(ds)  # a map without them is refused before the fit's minutes
@@ -132,7 +133,7 @@ def detect_refined(
         },
         columns=REFINED_COLUMNS,
     )
-    if method in ("focus", "coherent"):
+    if method in PHASE_METHODS:
         fitted = _with_glint(out, ds, radar, glint)
         focused = with_focus(fitted, ds, radar=radar, background=background, glint=glint)
         if method == "focus":

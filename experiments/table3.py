@@ -213,7 +213,9 @@ def score_case(
     """
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
-    focus = method in ("focus", "coherent")  # the methods that need the complex profiles
+    from estimators.refine import PHASE_METHODS
+
+    focus = method in PHASE_METHODS
     ds = simulate_case(scene, key, profiles=focus)
     empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
     with tempfile.TemporaryDirectory() as tmp:

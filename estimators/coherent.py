@@ -59,6 +59,7 @@ import xarray as xr
 from scipy import special
 
 from estimators.focus import (
+    _check_positions,
     _correlate,
     _focus_one,
     _frame_angles,
@@ -179,11 +180,7 @@ def detect_coherent(
     """
     check_options(pfa=pfa, merge_m=merge_m, max_components=max_components, min_range_m=min_range_m)
     if known is not None:
-        if not isinstance(known, pd.DataFrame):
-            raise TypeError(f"known is a {type(known).__name__}, expected a DataFrame")
-        for col in ("range_m", "angle_deg"):
-            if col not in known.columns:
-                raise ValueError(f"known has no column {col!r}: expected range_m and angle_deg")
+        _check_positions(known, "known")
     z = _moving(ds, background)
     if radar is None:
         from estimators.fit import map_radar
@@ -220,7 +217,6 @@ def detect_coherent(
 
     comps = []  # per component: bin, azimuth (deg), statistic, offset, its SD, amplitudes
     exhausted = False
-    m = _MODEL_BINS
     while True:
         ia, ib = (int(v) for v in np.unravel_index(int(np.argmax(t)), t.shape))
         value = float(t[ia, ib])
@@ -238,13 +234,13 @@ def detect_coherent(
         amp = corr[0] / norm[0][:, None] * (scale[near] / scale[ib])[None, :]
         delta, delta_sd, c, var = _range_fit(cfg, amp, norm[0])
         comps.append((int(ib), az, value, delta, delta_sd, c, var))
-        # CLEAN: the point's response, the tone's window over +-m bins, out of the profiles
-        wide = slice(ib - m, ib + m + 1)
-        tone = c[:, None] * _tone(cfg.samples, delta, m)[None, :] * (scale[ib] / scale[wide])
-        zw[:, :, wide] -= tone[:, None, :] * s[:, :, None]
+        # CLEAN: the point's response out of the profiles
+        wide, response = _response(cfg.samples, s, c, delta, scale, ib)
+        zw[:, :, wide] -= response
         y[:, :, wide] = _correlate(s_far, zw[:, :, wide])[1] / np.sqrt(norm_far)[..., None]
         # the statistic of every bin whose filter reaches the bins changed
-        lo_b, hi_b = max(ib - m - _CLEAN_BINS, first), min(ib + m + _CLEAN_BINS + 1, last)
+        reach = _MODEL_BINS + _CLEAN_BINS
+        lo_b, hi_b = max(ib - reach, first), min(ib + reach + 1, last)
         t[:, lo_b:hi_b] = _matched(y, taps, lo_b, hi_b)
 
     objects = _group(comps, bin_m, known, merge_m)
@@ -253,11 +249,10 @@ def detect_coherent(
     for members in objects:
         ib, az, value, delta, delta_sd, c, var = comps[members[0]]  # CLEAN's first
         # the focus on the profiles with every other component removed (this one put back)
-        wide = slice(ib - m, ib + m + 1)
         zk = zw.copy()
         s = _steering(radar, frame_rad, np.radians([az]), float(bin_m[ib]))[0]
-        tone = c[:, None] * _tone(cfg.samples, delta, m)[None, :] * (scale[ib] / scale[wide])
-        zk[:, :, wide] += tone[:, None, :] * s[:, :, None]
+        wide, response = _response(cfg.samples, s, c, delta, scale, ib)
+        zk[:, :, wide] += response
         zk = zk * scale[None, None, :]
         est, sd, defl, _, ok = _focus_one(
             radar, frame_rad, zk, float(bin_m[ib]), az, step_m, 1, 2.0 * _STEP_DEG, beam_sd
@@ -399,6 +394,18 @@ def _group(comps: list, bin_m: np.ndarray, known: pd.DataFrame | None, merge_m: 
         if r not in known_roots:
             groups.setdefault(r, []).append(i)
     return sorted(groups.values(), key=lambda g: g[0])
+
+
+def _response(
+    samples: int, s: np.ndarray, c: np.ndarray, delta: float, scale: np.ndarray, ib: int
+) -> tuple[slice, np.ndarray]:
+    """A point's response in the whitened profiles over its bin ``ib`` +- ``_MODEL_BINS``
+    (the slice and the (rx, frames, bins) values): its steering ``s`` (rx, frames) times the
+    receivers' amplitudes ``c`` and the window's transform of its tone ``delta`` bins off,
+    in each bin's own whitened unit."""
+    wide = slice(ib - _MODEL_BINS, ib + _MODEL_BINS + 1)
+    tone = c[:, None] * _tone(samples, delta, _MODEL_BINS)[None, :] * (scale[ib] / scale[wide])
+    return wide, tone[:, None, :] * s[:, :, None]
 
 
 def _hann_transform(samples: int, x: np.ndarray) -> np.ndarray:

@@ -210,11 +210,7 @@ def focus_detections(
     >>> bool(out.focus_ok[0]), bool(abs(out.angle_deg[0] - 93.3) < 0.1)
     (True, True)
     """
-    if not isinstance(detections, pd.DataFrame):
-        raise TypeError(f"detections is a {type(detections).__name__}, expected a DataFrame")
-    for col in ("range_m", "angle_deg"):
-        if col not in detections.columns:
-            raise ValueError(f"detections has no column {col!r}: expected range_m and angle_deg")
+    _check_positions(detections, "detections")
     if not (isinstance(bins, int) and 0 <= bins <= 8):
         raise ValueError(f"bins is {bins!r}, expected an int from 0 to 8")
     z = _moving(ds, background)
@@ -240,6 +236,15 @@ def focus_detections(
     return pd.DataFrame(rows, columns=FOCUS_COLUMNS, index=detections.index).astype(
         {"focus_ok": bool}
     )
+
+
+def _check_positions(table, name: str) -> None:
+    """A clear error unless ``table`` is a DataFrame with ``range_m`` and ``angle_deg``."""
+    if not isinstance(table, pd.DataFrame):
+        raise TypeError(f"{name} is a {type(table).__name__}, expected a DataFrame")
+    for col in ("range_m", "angle_deg"):
+        if col not in table.columns:
+            raise ValueError(f"{name} has no column {col!r}: expected range_m and angle_deg")
 
 
 def _moving(ds: xr.Dataset, background: xr.Dataset | None) -> np.ndarray:

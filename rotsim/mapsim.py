@@ -18,9 +18,9 @@ FFT leaves in each bin:
   the chirps are many; :func:`rotsim.expected.sample_map` is this.
 
 With ``speckle=True`` a body's scatterers add in amplitude instead, with the IF simulator's
-phases and Swerling factors for the same key (:func:`rotsim.signal.scatterer_gains`), so they
-interfere as the beam turns and the rotor arm moves the antenna (glint); by default they add in
-power, as the expected map has them.
+gains (phases and Swerling amplitudes) for the same key (:func:`rotsim.signal.scatterer_gains`),
+so they interfere as the beam turns and the rotor arm moves the antenna (glint); by default
+they add in power, as the expected map has them.
 
 With ``leakage="coherent"`` every echo also beats with the leakage tone's side lobe at the
 IF simulator's phase for the key (:func:`rotsim.expected.leakage_beat`, per receiver), as a real
@@ -32,11 +32,12 @@ What it leaves out, by design: clutter and bright static returns (random draws o
 simulator's ground; the sweeps ask how accuracy depends on the radar, not on one draw of a
 street), and the correlation of neighbouring bins that a
 tapered window (``calibrated`` mode) gives the noise. Swerling targets get one power factor per
-target and sweep, as in the IF simulator.
+target and sweep on their power sum (exponential for Swerling I, as the IF simulator's body's
+power is); with ``speckle``, each scatterer has the IF simulator's gain.
 
 Random draws (chirps): receiver ``r``, frame ``f`` from ``fold_in(fold_in(key, r), f)``; Swerling
-factors from ``fold_in(key, SWERLING_TAG)`` (with ``speckle``, the IF simulator's tags 11 and 12
-for factors and phases): the map does not depend on how frames are batched.
+factors from ``fold_in(key, SWERLING_TAG)`` (with ``speckle``, the IF simulator's gains for
+``key``, :func:`rotsim.signal.scatterer_gains`): the map does not depend on how frames are batched.
 """
 
 from __future__ import annotations
@@ -91,10 +92,11 @@ def simulate_map(
     noise : {'chirps', 'gaussian'}
         The chirps' exact statistics or the Gaussian approximation.
     speckle : bool
-        Add the scatterers in amplitude with the IF simulator's phases and Swerling factors
-        for ``key`` (:func:`rotsim.signal.scatterer_gains`, :func:`rotsim.expected.coherent_power`)
-        instead of in power: a body's scatterers interfere as the beam turns (glint), each
-        receiver with its own phases. Default False (the expected map's power sum).
+        Add the scatterers in amplitude with the IF simulator's gains (phases and Swerling
+        amplitudes) for ``key`` (:func:`rotsim.signal.scatterer_gains`,
+        :func:`rotsim.expected.coherent_power`) instead of in power: a body's scatterers
+        interfere as the beam turns (glint), each receiver with its own phases. Default
+        False (the expected map's power sum).
     leakage : {'power', 'coherent'}
         How the echoes and the leakage tone add: in power (default, as the expected map) or
         coherently, at the IF simulator's scatterer phases for ``key``.
@@ -144,7 +146,7 @@ def simulate_map(
 
 @functools.partial(jax.jit, static_argnames=("mode", "window_name", "speckle", "beat"))
 def _power(radar, scat, factor, key, mode, window_name, speckle, beat):
-    gain = scatterer_gains(scat, key)  # Swerling factors and phases as the IF simulator's
+    gain = scatterer_gains(scat, key)  # the IF simulator's gains (phases, Swerling amplitudes)
     if speckle:
         power = expected.coherent_power(radar, scat, gain, mode=mode, window_name=window_name)
     else:

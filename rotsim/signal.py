@@ -38,6 +38,7 @@ from rotsim.echoes import Scatterers
 
 # Tags folded into the scene key for each family of sweep-level draws.
 _TAG_SWERLING, _TAG_PHASE, _TAG_CLUTTER, _TAG_BRIGHT, _TAG_NOISE = 11, 12, 13, 14, 15
+_TAG_RAYLEIGH = 16  # Swerling I scatterers' own powers
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,14 +270,26 @@ def _bright_cells(radar: Radar, key: PRNGKeyArray) -> Array:
 
 
 def scatterer_gains(scat: Scatterers, key: PRNGKeyArray) -> Complex[Array, " k"]:
-    """Each scatterer's complex gain for the sweep of ``key``: the square root of its target's
-    Swerling factor times a uniform phase (the map-domain simulator's ``speckle`` draws the
-    same)."""
+    """Each scatterer's complex gain for the sweep of ``key`` (the map-domain simulator's
+    ``speckle`` draws the same), a uniform phase times an amplitude:
+
+    - Swerling I: each scatterer's own Rayleigh amplitude (power Exp(1)), so its gain is
+      circular Gaussian. The body's echo, their sum with the geometry's phases, is then
+      circular Gaussian at every position of the arm, and its power exponential about the
+      power sum: Swerling I, whatever the body's scatterers and however they interfere. One
+      Exp(1) factor shared by the body would multiply the body's own interference (itself
+      nearly exponential for a person's five) and fade it far more often: a person's power
+      under 1% of its mean on 3.9% of sweeps, where Swerling I has 1.0%.
+    - Swerling 0 and III: the target's factor (1, or Gamma(2)/2, :func:`swerling_factors`)
+      shared by its scatterers.
+    """
     factors = swerling_factors(jax.random.fold_in(key, _TAG_SWERLING), scat.swerling)
     phase = jax.random.uniform(
         jax.random.fold_in(key, _TAG_PHASE), (scat.count,), maxval=2.0 * jnp.pi
     )
-    return jnp.sqrt(factors[scat.target]) * jnp.exp(1j * phase)
+    own = jax.random.exponential(jax.random.fold_in(key, _TAG_RAYLEIGH), (scat.count,))
+    power = jnp.where(scat.swerling[scat.target] == 1, own, factors[scat.target])
+    return jnp.sqrt(power) * jnp.exp(1j * phase)
 
 
 def draw_sweep(radar: Radar, scat: Scatterers, key: PRNGKeyArray) -> SweepDraws:

@@ -12,10 +12,10 @@ from helpers import on_bin, point_if, quiet_radar
 from scipy import stats
 
 from rotsim import config as c
-from rotsim import geometry, linkbudget, maps, signal
+from rotsim import echoes, geometry, linkbudget, maps, signal
 from rotsim.config import RadarConfig
 from rotsim.echoes import Scatterers
-from rotsim.targets import PointTarget, scene_scatterers
+from rotsim.targets import Car, Drone, Person, PointTarget, scene_scatterers
 
 C = 299792458.0
 SMALL = RadarConfig(frames=2, chirps=8)
@@ -187,6 +187,53 @@ def test_swerling_distributions():
     assert stats.kstest(draws[:, 2], stats.gamma(2.0, scale=0.5).cdf).pvalue > 1e-3
     # and they are not interchangeable: Swerling III is not exponential
     assert stats.kstest(draws[:, 2], stats.expon().cdf).pvalue < 1e-6
+
+
+def _body_power(scat, gains, look_from):
+    """A body's echo power over its scatterers' power sum, seen from ``look_from``: the sum
+    of their amplitudes with the two-way path's phase."""
+    sigma = np.asarray(echoes.rcs(scat, jnp.asarray(look_from)), np.float64)
+    path = np.linalg.norm(np.asarray(look_from)[None, :] - np.asarray(scat.pos), axis=1)
+    wave = np.exp(-4j * np.pi * path / (C / 77e9))
+    total = np.abs(np.asarray(gains) @ (np.sqrt(sigma) * wave)) ** 2
+    return total / np.sum(sigma)
+
+
+def test_swerling_i_bodies_fade_as_swerling_i():
+    """A person's and a drone's echo power, over 4000 sweeps' draws at two antenna positions
+    12 mm apart (the arm moves it), is exponential about the power sum (KS); one Exp(1) factor
+    shared by the scatterers with their uniform phases (the gains before 2026-12-19) is not:
+    it multiplies the body's own interference and fades far more often."""
+    keys = jax.random.split(jax.random.key(44), 4000)
+    for body in (Person(9.0, 30.0), Drone(6.0, 50.0, height_m=1.0)):
+        scat = scene_scatterers([body])
+        assert scat.count > 1 and int(scat.swerling[0]) == 1
+        gains = np.asarray(jax.vmap(lambda k, s=scat: signal.scatterer_gains(s, k))(keys))
+        phase = np.angle(gains)
+        shared = np.asarray(
+            jax.vmap(
+                lambda k, s=scat: signal.swerling_factors(jax.random.fold_in(k, 11), s.swerling)
+            )(keys)
+        )
+        old = np.sqrt(shared[:, scat.target]) * np.exp(1j * phase)
+        for look in ((0.05, 0.0, 1.0), (0.05 * math.cos(0.24), 0.05 * math.sin(0.24), 1.0)):
+            x = _body_power(scat, gains, look)
+            assert stats.kstest(x, stats.expon().cdf).pvalue > 1e-3, body.kind
+            y = _body_power(scat, old, look)
+            assert stats.kstest(y, stats.expon().cdf).pvalue < 1e-6, body.kind
+            # under 5% of the mean: 5% of sweeps for Swerling I, 13-14% for the shared factor
+            assert np.mean(y < 0.05) > 2.0 * np.mean(x < 0.05), body.kind
+
+
+def test_swerling_iii_and_0_scatterers_share_their_targets_factor():
+    """A car's scatterers (Swerling III) all carry its one Gamma(2)/2 factor, a point's
+    (Swerling 0) a unit amplitude; the phases are uniform."""
+    scat = scene_scatterers([Car(15.0, 60.0), PointTarget(8.0, 20.0)])
+    key = jax.random.key(5)
+    g = np.asarray(signal.scatterer_gains(scat, key))
+    f = np.asarray(signal.swerling_factors(jax.random.fold_in(key, 11), scat.swerling))
+    np.testing.assert_allclose(np.abs(g) ** 2, f[np.asarray(scat.target)], rtol=1e-5)
+    assert f[1] == 1.0
 
 
 def test_gradient_of_map_wrt_range_matches_finite_difference(x64):

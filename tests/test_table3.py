@@ -66,7 +66,8 @@ def test_two_cases_end_to_end(tmp_path, method, match):
     # about the truth it was paired with
     det = pd.read_csv(tmp_path / "detections.csv", keep_default_na=False)
     cases = pd.read_csv(tmp_path / "cases.csv").set_index("case")
-    assert det.groupby("case").size().to_dict() == cases["detections"].to_dict()
+    per_case = det.groupby("case").size().reindex(cases.index, fill_value=0)  # 0: none
+    assert per_case.to_dict() == cases["detections"].to_dict()
     paired = det[det["target"] != ""].merge(df, on=["case", "target"])
     assert len(paired) == summary["matched"]
     prefix = "true_" if match == "nominal" else "true_measurable_"

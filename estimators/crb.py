@@ -200,9 +200,9 @@ def detection_probability(d: object, *, z: float = 5.0, swerling: int = 0) -> np
     """Probability that a target of deflection ``d`` reaches ``z`` on one map.
 
     The statistic is normal with unit variance about ``d X``; ``X`` is 1 (Swerling 0) or the
-    sweep's power factor, Exp(1) (I) or Gamma(2)/2 (III), the draws of
-    :func:`rotsim.signal.swerling_factors`. The mean grows with ``X`` as the power does at
-    low SNR, where the probability is decided.
+    sweep's power factor, Exp(1) (I: the body's power, :func:`rotsim.signal.scatterer_gains`)
+    or Gamma(2)/2 (III: the factor its scatterers share, :func:`rotsim.signal.swerling_factors`).
+    The mean grows with ``X`` as the power does at low SNR, where the probability is decided.
 
     Examples
     --------

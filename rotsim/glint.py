@@ -12,8 +12,9 @@ boresight ``phi`` at the complex rate ``c_i = (theta_i - theta_c) (1 / (2 w^2) +
   (:func:`rotsim.geometry.antenna_position`), which turns its phase against the others'.
 
 With many comparable scatterers the sum ``Z`` and its derivative are independent complex
-Gaussians, and a beam-shaped fit peaks where the profile's log-slope is cancelled by the
-beam's, at ``theta_c + w^2 d ln|Z|^2 / d phi``. That shift is
+Gaussians (for a Swerling I body at any count, whose gains are circular Gaussian:
+:func:`rotsim.signal.scatterer_gains`), and a beam-shaped fit peaks where the profile's
+log-slope is cancelled by the beam's, at ``theta_c + w^2 d ln|Z|^2 / d phi``. That shift is
 
     ``scale * X``, ``scale = sigma_theta sqrt(1 + (2 w^2 k_arm)^2)``,
 

@@ -85,8 +85,9 @@ def test_deflection_is_the_chi_square_of_each_target_against_the_rest():
 
 @pytest.mark.parametrize("swerling", [0, 1, 3])
 def test_detection_probability_against_seeded_draws(swerling):
-    """P(d X + N(0, 1) >= z) from 200,000 seeded draws of X (the simulator's own Swerling
-    factors) within 4 standard errors, at three deflections."""
+    """P(d X + N(0, 1) >= z) from 200,000 seeded draws of X (``signal.swerling_factors``:
+    Exp(1), a Swerling I body's power law, and Gamma(2)/2) within 4 standard errors, at three
+    deflections."""
     import jax
 
     from rotsim.signal import swerling_factors

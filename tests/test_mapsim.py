@@ -155,8 +155,8 @@ def test_one_scatterer_has_the_same_power_coherently_as_in_power():
 def test_speckle_follows_the_if_simulators_glint_and_the_power_sum_does_not():
     """A person and a drone (12 dBsm each, 7 m, 4 deg apart), one key: the IF simulator's map and
     the map-domain draw with ``speckle`` scatter about the coherent model by their noise alone
-    (chi-square per strong pixel about 1), while the power sum of the same scatterers (the same
-    Swerling factors) is off by far more than the noise: the bodies' scatterers interfere."""
+    (chi-square per strong pixel about 1), while the power sum of the same scatterers (each with
+    its drawn power) is off by far more than the noise: the bodies' scatterers interfere."""
     radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
     scat = scene_scatterers(
         [Person(7.0, 10.0, rcs_dbsm=12.0), Drone(7.3, 6.0, height_m=1.0, rcs_dbsm=12.0)]

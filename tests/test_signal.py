@@ -227,7 +227,7 @@ def test_swerling_i_bodies_fade_as_swerling_i():
 
 def test_swerling_iii_and_0_scatterers_share_their_targets_factor():
     """A car's scatterers (Swerling III) all carry its one Gamma(2)/2 factor, a point's
-    (Swerling 0) a unit amplitude; the phases are uniform."""
+    (Swerling 0) a unit amplitude."""
     scat = scene_scatterers([Car(15.0, 60.0), PointTarget(8.0, 20.0)])
     key = jax.random.key(5)
     g = np.asarray(signal.scatterer_gains(scat, key))

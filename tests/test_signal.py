@@ -212,7 +212,9 @@ def test_swerling_i_bodies_fade_as_swerling_i():
         phase = np.angle(gains)
         shared = np.asarray(
             jax.vmap(
-                lambda k, s=scat: signal.swerling_factors(jax.random.fold_in(k, 11), s.swerling)
+                lambda k, s=scat: signal.swerling_factors(
+                    jax.random.fold_in(k, signal._TAG_SWERLING), s.swerling
+                )
             )(keys)
         )
         old = np.sqrt(shared[:, scat.target]) * np.exp(1j * phase)
@@ -231,7 +233,9 @@ def test_swerling_iii_and_0_scatterers_share_their_targets_factor():
     scat = scene_scatterers([Car(15.0, 60.0), PointTarget(8.0, 20.0)])
     key = jax.random.key(5)
     g = np.asarray(signal.scatterer_gains(scat, key))
-    f = np.asarray(signal.swerling_factors(jax.random.fold_in(key, 11), scat.swerling))
+    f = np.asarray(
+        signal.swerling_factors(jax.random.fold_in(key, signal._TAG_SWERLING), scat.swerling)
+    )
     np.testing.assert_allclose(np.abs(g) ** 2, f[np.asarray(scat.target)], rtol=1e-5)
     assert f[1] == 1.0
 

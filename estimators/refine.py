@@ -9,7 +9,9 @@ axis labels. ``range_lo``/``range_hi`` and ``angle_lo``/``angle_hi`` are 90% int
 Gauss-Newton +-1.645 SD for ``fit``, highest-density intervals for ``posterior``. Given a
 prior on the bodies' size (``glint=rotsim.glint.Spread(...)``), they also hold the glint: the
 noise's interval convolved with the azimuth and range glint of such a body at the fitted range
-(:mod:`rotsim.glint`; in azimuth with the beam's bound on large shifts), whose scales are
+(:mod:`rotsim.glint`; in azimuth with the beam's bound on large shifts and, for a body of
+the prior's depth, the fill of its fades by its scatterers' partly resolved range responses,
+for maps of an unwindowed or Hann range FFT), whose scales are
 ``angle_glint_deg`` and ``range_glint_m`` (0 without a prior). A posterior's 90% interval
 is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about its middle.
 ``bounded`` marks a fit whose solve ended on its box's wall (:func:`estimators.fit.fit_map`):
@@ -34,6 +36,7 @@ False). ``detected_by`` says which: ``map`` or ``phase``.
 
 from __future__ import annotations
 
+import json
 import math
 
 import jax
@@ -42,6 +45,7 @@ import pandas as pd
 import xarray as xr
 
 from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar
+from rotsim import config as cfgmod
 from rotsim import glint as glintmod
 from rotsim.glint import Spread
 from rotsim.signal import Radar
@@ -176,18 +180,35 @@ def _with_glint(
         "angle": glintmod.angle_scale_deg(radar, glint.lateral_m, rng),
         "range": np.where(np.isnan(rng), np.nan, glint.depth_m),
     }
-    # in azimuth the beam bounds a large shift (the Monte Carlo table); in range the classic
-    # glint is taken as it is
-    widths = {"angle": math.degrees(glintmod.beam_sigma_rad(radar.beam)), "range": None}
+    # in azimuth the beam bounds a large shift and the body's depth fills its fades (the Monte
+    # Carlo tables); in range the classic glint is taken as it is
+    window = _range_window(ds)
+    depth = glint.depth_m / float(cfgmod.range_bin(radar.config))
+    angle = {
+        "beam_sigma": math.degrees(glintmod.beam_sigma_rad(radar.beam)),
+        # a window the depth table lacks: the flat table's wider intervals
+        "depth": depth if window in glintmod.DEPTH_WINDOWS else 0.0,
+        "window": window if window in glintmod.DEPTH_WINDOWS else "rect",
+    }
+    options = {"angle": angle, "range": {}}
     out = out.copy()
     for q, unit in (("angle", "deg"), ("range", "m")):
         lo, hi = out[f"{q}_lo"].to_numpy(float), out[f"{q}_hi"].to_numpy(float)
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         sd = np.where(np.isfinite(half) & (half >= 0.0), half / Z90, np.nan)
-        h = glintmod.interval_halfwidth(sd, scales[q], beam_sigma=widths[q])
+        h = glintmod.interval_halfwidth(sd, scales[q], **options[q])
         out[f"{q}_lo"], out[f"{q}_hi"] = mid - h, mid + h
         out[f"{q}_glint_{unit}"] = scales[q]
     return out
+
+
+def _range_window(ds: xr.Dataset) -> str:
+    """The window of the map's range FFT: its stored one (``calibrated`` mode), else none."""
+    try:
+        stored = json.loads(ds.attrs["config"]).get("window")
+    except (KeyError, TypeError, AttributeError, json.JSONDecodeError):
+        stored = None
+    return stored if isinstance(stored, str) else "rect"
 
 
 def with_focus(

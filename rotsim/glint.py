@@ -32,6 +32,17 @@ it nears 1 the beam bounds the shift and the tails are lighter than ``X``'s: the
 table of :func:`shift_quantiles` holds that regime, used with ``beam_sigma=``), and a body of
 many comparable scatterers (one dominant scatterer, as a car's specular face, glints less:
 the intervals of :func:`interval_halfwidth` are then conservative, too wide).
+
+Depth: the argument above takes every scatterer in one range cell. A body as deep as a fifth
+of the range bin or more is partly resolved in range: its scatterers' range responses differ
+in phase from bin to bin, so each bin sees its own interference and its own fades, and a fit
+over the map's window in range and azimuth (as :func:`estimators.fit.fit_map` does) averages
+their log-slopes. That fills the deep fades that make ``X``'s tail, and the shift falls under
+``X``'s: on this rotor a body 0.035 m deep (0.18 bin, unwindowed) at ``rho`` 0.08 has its
+90% point at 1.47 where the flat table has 1.96 (median 0.49 against 0.59).
+:func:`shift_quantiles` with ``depth=`` holds it, by Monte Carlo over a body Gaussian in
+azimuth and in depth, fitted in both; its table (``rotsim/data/glint_depth_table.json``, for
+the unwindowed and the Hann range FFT) is read by :func:`interval_halfwidth` with ``depth=``.
 """
 
 from __future__ import annotations
@@ -49,7 +60,7 @@ from jax.typing import ArrayLike
 from scipy import special
 
 from rotsim import config as cfgmod
-from rotsim import echoes
+from rotsim import echoes, expected
 from rotsim.beam import AbstractBeam
 from rotsim.config import RadarConfig
 from rotsim.echoes import Scatterers
@@ -174,7 +185,13 @@ def angle_scale_deg(radar: Radar, lateral_m: ArrayLike, range_m: ArrayLike) -> n
 
 
 def interval_halfwidth(
-    sd: ArrayLike, scale: ArrayLike, level: float = 0.9, *, beam_sigma: float | None = None
+    sd: ArrayLike,
+    scale: ArrayLike,
+    level: float = 0.9,
+    *,
+    beam_sigma: float | None = None,
+    depth: float = 0.0,
+    window: str = "rect",
 ) -> np.ndarray:
     """Half-width of the central ``level`` interval of ``N(0, sd^2) + scale X``.
 
@@ -188,6 +205,8 @@ def interval_halfwidth(
     ``beam_sigma`` (the two-way beam's ``w``, in ``scale``'s unit): the glint's distribution
     where the beam bounds it instead, ``scale`` times the Monte Carlo table's quantiles at
     ``rho = scale / (2 w)`` (:func:`shift_levels`), which are ``X``'s as ``rho`` goes to 0.
+    With it, ``depth`` (the bodies' RMS depth in range bins of ``window``'s range FFT) takes
+    the depth table's quantiles, for bodies partly resolved in range (module docstring).
 
     Examples
     --------
@@ -204,9 +223,12 @@ def interval_halfwidth(
     unknown = (np.isnan(sd) | np.isnan(scale)).ravel()
     s, g = np.where(unknown, 0.0, sd.ravel()), np.where(unknown, 0.0, scale.ravel())
     if beam_sigma is None:
+        if depth != 0.0:
+            raise ValueError(f"depth is {depth!r}: the depth table needs beam_sigma")
         out = _mixture_halfwidth(s, g, level)
     elif math.isfinite(beam_sigma) and beam_sigma > 0.0:
-        out = _table_halfwidth(s, g[:, None] * shift_levels(g / (2.0 * beam_sigma)), level)
+        levels = shift_levels(g / (2.0 * beam_sigma), depth, window)
+        out = _table_halfwidth(s, g[:, None] * levels, level)
     else:
         raise ValueError(f"beam_sigma is {beam_sigma!r}, expected a width > 0")
     out = np.where(np.isinf(s), np.inf, np.where(unknown, np.nan, out))
@@ -236,59 +258,150 @@ _U = np.arange(-4.0, 4.0 + 1e-9, 0.02)  # boresight in units of w about the cent
 _WINDOW = 1.5  # the fit's half-window, in w (``window_deg`` 20 over w 13.3 deg)
 _STEP = 0.01  # the shift grid, in w
 
+# with depth: the map's range bins about the body, the fit's half-window in bins
+# (``window_m`` 0.8 over the 0.195 m bin), its range grid (bins) and the FFT's length
+SAMPLES = 256
+RANGE_WINDOW = 4
+_BINS = 8  # bins -8..8: a body 1 bin deep peaks within 3 of its centre, its window within 7
+_RANGE_STEP = 0.02
+DEPTHS = (0.1, 0.2, 0.35, 0.5, 0.75, 1.0)  # the depth table's RMS depths, in range bins
+DEPTH_LEVELS = 200  # its equal-probability levels (interpolated to LEVELS where read)
+DEPTH_WINDOWS = ("rect", "hann")  # the range FFT's windows it holds
+
 
 def shift_quantiles(
-    rho: float, key, *, draws: int = 4000, scatterers: int = 32, chunk: int = 500
+    rho: float,
+    key,
+    *,
+    depth: float = 0.0,
+    window: str = "rect",
+    draws: int = 4000,
+    scatterers: int = 32,
+    chunk: int = 500,
+    levels: int = LEVELS,
 ) -> np.ndarray:
-    """Quantiles of ``|shift| / (2 rho w)`` at the :data:`LEVELS` mid-probabilities, by Monte
-    Carlo, for bodies of ``scatterers`` equal scatterers with Gaussian azimuths and uniform
-    phases, and the arm's phase rate ``rho = sigma_theta k_arm w`` (the classic term, 87 deg
-    off it on this rotor, is left out).
+    """Quantiles of ``|shift| / (2 rho w)`` at ``levels`` mid-probabilities, by Monte Carlo,
+    for bodies of ``scatterers`` equal scatterers with Gaussian azimuths and uniform phases,
+    and the arm's phase rate ``rho = sigma_theta k_arm w`` (the classic term, 87 deg off it on
+    this rotor, is left out).
 
-    Each draw's noise-free magnitude profile across the sweep, ``exp(-u^2 / 4) |sum_i
-    exp(i (psi_i + rho d_i u))|`` (``u`` the boresight in units of ``w``, the ``d_i``
-    centred to mean 0 and RMS 1), is fitted as the fit does: least squares of a point's
-    profile ``A exp(-(u - s)^2 / 4)`` over ``1.5 w`` about the profile's peak, on a grid of
-    ``s`` with a parabola through the best three. As ``rho`` goes to 0 the quantiles go to
-    ``|X|``'s; where ``rho`` nears 1 the beam bounds the shift and they fall under them.
+    ``depth = 0``: each draw's noise-free magnitude profile across the sweep, ``exp(-u^2 / 4)
+    |sum_i exp(i (psi_i + rho d_i u))|`` (``u`` the boresight in units of ``w``, the ``d_i``
+    centred to mean 0 and RMS 1), is fitted as the fit does: least squares of a point's profile
+    ``A exp(-(u - s)^2 / 4)`` over ``1.5 w`` about the profile's peak, on a grid of ``s`` with a
+    parabola through the best three. As ``rho`` goes to 0 the quantiles go to ``|X|``'s; where
+    ``rho`` nears 1 the beam bounds the shift and they fall under them.
+
+    ``depth > 0``: the body also has Gaussian range offsets of RMS ``depth`` range bins, each
+    scatterer's range response that of ``window``'s FFT of :data:`SAMPLES` samples
+    (:func:`rotsim.expected.window_transform`, complex: its phase turns from bin to bin). The
+    noise-free magnitude map over range bins and ``u`` is fitted as the fit does, with a
+    point's range response times its beam, over :data:`RANGE_WINDOW` bins and ``1.5 w`` about
+    the map's peak, on a grid of range and ``s`` (a parabola in ``s`` at the best range).
+
     Draws come from ``fold_in(key, draw)``, so the table does not depend on ``chunk``.
     """
     if not rho > 0.0:
         raise ValueError(f"rho is {rho!r}, expected > 0")
-    shifts = np.arange(-_WINDOW - 1.0, _WINDOW + 1.0 + 1e-9, _STEP)
+    if not (math.isfinite(depth) and depth >= 0.0):
+        raise ValueError(f"depth is {depth!r}, expected a finite RMS depth >= 0 in range bins")
+    if depth > 0.0 and window not in DEPTH_WINDOWS:
+        raise ValueError(f"window is {window!r}, expected one of {DEPTH_WINDOWS}")
     out = []
     for start in range(0, draws, chunk):
         idx = np.arange(start, min(start + chunk, draws))
-        d, psi = (np.asarray(x, dtype=float) for x in _body_draws(key, idx, scatterers))
+        d, psi, e = (np.asarray(x, dtype=float) for x in _body_draws(key, idx, scatterers))
         d = d - d.mean(axis=1, keepdims=True)
         d = d / np.sqrt(np.mean(d * d, axis=1, keepdims=True))
-        field = np.exp(1j * (psi[:, :, None] + rho * d[:, :, None] * _U[None, None, :])).sum(1)
-        mag = np.exp(-0.25 * _U * _U)[None, :] * np.abs(field)
-        peak = _U[np.argmax(mag, axis=1)]
-        inside = np.abs(_U[None, :] - peak[:, None]) <= _WINDOW  # (draws, u)
-        # a point's profile at each trial shift; A is linear, so the misfit is
-        # sum m^2 - (sum m g)^2 / sum g^2: the best shift maximises the second term
-        g = np.exp(-0.25 * (_U[None, :] - shifts[:, None]) ** 2)  # (shifts, u)
-        mg = np.einsum("du,su->ds", mag * inside, g)
-        gg = np.einsum("du,su->ds", inside.astype(float), g * g)
-        score = mg * mg / gg
-        j = np.clip(np.argmax(score, axis=1), 1, shifts.size - 2)
-        r = np.arange(idx.size)
-        y0, y1, y2 = score[r, j - 1], score[r, j], score[r, j + 1]
-        den = y0 - 2.0 * y1 + y2
-        frac = np.where(den < 0.0, 0.5 * (y0 - y2) / np.where(den < 0.0, den, -1.0), 0.0)
-        out.append(shifts[j] + np.clip(frac, -1.0, 1.0) * _STEP)
+        if depth > 0.0:
+            e = e - e.mean(axis=1, keepdims=True)
+            e = depth * e / np.sqrt(np.mean(e * e, axis=1, keepdims=True))
+            out.append(_depth_shifts(rho, d, e, psi, window))
+        else:
+            out.append(_profile_shifts(rho, d, psi))
     t = np.abs(np.concatenate(out)) / (2.0 * rho)
-    return np.quantile(t, (np.arange(LEVELS) + 0.5) / LEVELS)
+    return np.quantile(t, (np.arange(levels) + 0.5) / levels)
+
+
+def _profile_shifts(rho: float, d: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """The fitted shifts (in ``w``) of the draws' profiles across the sweep (depth 0)."""
+    shifts = np.arange(-_WINDOW - 1.0, _WINDOW + 1.0 + 1e-9, _STEP)
+    field = np.exp(1j * (psi[:, :, None] + rho * d[:, :, None] * _U[None, None, :])).sum(1)
+    mag = np.exp(-0.25 * _U * _U)[None, :] * np.abs(field)
+    peak = _U[np.argmax(mag, axis=1)]
+    inside = np.abs(_U[None, :] - peak[:, None]) <= _WINDOW  # (draws, u)
+    # a point's profile at each trial shift; A is linear, so the misfit is
+    # sum m^2 - (sum m g)^2 / sum g^2: the best shift maximises the second term
+    g = np.exp(-0.25 * (_U[None, :] - shifts[:, None]) ** 2)  # (shifts, u)
+    mg = np.einsum("du,su->ds", mag * inside, g)
+    gg = np.einsum("du,su->ds", inside.astype(float), g * g)
+    return _refine(shifts, mg * mg / gg, _STEP)
+
+
+def _refine(grid: np.ndarray, score: np.ndarray, step: float) -> np.ndarray:
+    """Each row's best ``grid`` point (spacing ``step``), moved by a parabola through the best
+    three scores."""
+    j = np.clip(np.argmax(score, axis=1), 1, grid.size - 2)
+    r = np.arange(score.shape[0])
+    y0, y1, y2 = score[r, j - 1], score[r, j], score[r, j + 1]
+    den = y0 - 2.0 * y1 + y2
+    frac = np.where(den < 0.0, 0.5 * (y0 - y2) / np.where(den < 0.0, den, -1.0), 0.0)
+    return grid[j] + np.clip(frac, -1.0, 1.0) * step
+
+
+def _range_response(window: str, x: np.ndarray) -> np.ndarray:
+    """A unit tone's response ``x`` bins from it, for ``window``'s FFT of :data:`SAMPLES`
+    samples, normalised to 1 on the tone (complex)."""
+    with jax.enable_x64(True):  # float64 whatever the caller's setting: the table's bits
+        h = expected.window_transform(window, SAMPLES, jnp.asarray(x, dtype=jnp.float64))
+        h0 = expected.window_transform(window, SAMPLES, jnp.zeros((), dtype=jnp.float64))
+        return np.asarray(h, dtype=complex) / complex(h0)
+
+
+def _depth_shifts(
+    rho: float, d: np.ndarray, e: np.ndarray, psi: np.ndarray, window: str
+) -> np.ndarray:
+    """The fitted azimuth shifts (in ``w``) of the draws' maps over range bins and ``u``, for
+    bodies with range offsets ``e`` (bins)."""
+    m = d.shape[0]
+    bins = np.arange(-_BINS, _BINS + 1, dtype=float)
+    resp = _range_response(window, e[:, :, None] - bins[None, None, :])  # (m, k, bins)
+    steer = np.exp(1j * (psi[:, :, None] + rho * d[:, :, None] * _U[None, None, :]))
+    field = np.matmul(np.swapaxes(resp, 1, 2), steer)  # (m, bins, u)
+    mag = np.exp(-0.25 * _U * _U)[None, None, :] * np.abs(field)
+    pb, pu = np.unravel_index(np.argmax(mag.reshape(m, -1), axis=1), mag.shape[1:])
+    # the window about the peak, as offsets from it (outside the grid: masked)
+    half_u = int(round(_WINDOW / (_U[1] - _U[0])))
+    ou, ob = np.arange(-half_u, half_u + 1), np.arange(-RANGE_WINDOW, RANGE_WINDOW + 1)
+    iu, ib = pu[:, None] + ou[None, :], pb[:, None] + ob[None, :]
+    mu, mb = (iu >= 0) & (iu < _U.size), (ib >= 0) & (ib < bins.size)
+    r = np.arange(m)[:, None, None]
+    win = mag[r, np.clip(ib, 0, bins.size - 1)[:, :, None], np.clip(iu, 0, _U.size - 1)[:, None]]
+    win = win * (mb[:, :, None] & mu[:, None, :])
+    # a point's map at each trial (range, shift) offset from the peak; A is linear, as above
+    du = ou * (_U[1] - _U[0])
+    s_grid = np.arange(-_WINDOW, _WINDOW + 1e-9, _STEP)
+    r_grid = np.arange(-1.0, 1.0 + 1e-9, _RANGE_STEP)
+    gu = np.exp(-0.25 * (du[None, :] - s_grid[:, None]) ** 2)  # (shifts, u)
+    gb = np.abs(_range_response(window, ob[None, :] - r_grid[:, None]))  # (ranges, bins)
+    t = win @ gu.T  # (m, bins, shifts)
+    mg = np.einsum("mbs,rb->msr", t, gb)
+    gg = (mu.astype(float) @ (gu * gu).T)[:, :, None] * (mb.astype(float) @ (gb * gb).T)[:, None]
+    score = mg * mg / gg
+    best_r = np.argmax(score.max(axis=1), axis=1)
+    return _U[pu] + _refine(s_grid, score[np.arange(m), :, best_r], _STEP)
 
 
 def _body_draws(key, idx: np.ndarray, scatterers: int):
-    """Azimuth offsets and phases of draws ``idx``, each from ``fold_in(key, draw)``."""
+    """Azimuth offsets, phases and range offsets of draws ``idx``, each from
+    ``fold_in(key, draw)`` (the range offsets from its ``fold_in(., 2)``)."""
 
     def one(i):
-        kd, kp = jax.random.split(jax.random.fold_in(key, i))
+        k = jax.random.fold_in(key, i)
+        kd, kp = jax.random.split(k)
         d = jax.random.normal(kd, (scatterers,))
-        return d, jax.random.uniform(kp, (scatterers,), maxval=2.0 * math.pi)
+        e = jax.random.normal(jax.random.fold_in(k, 2), (scatterers,))
+        return d, jax.random.uniform(kp, (scatterers,), maxval=2.0 * math.pi), e
 
     return jax.vmap(one)(jnp.asarray(idx))
 
@@ -307,16 +420,53 @@ def _table() -> tuple[np.ndarray, np.ndarray]:
     return rho, np.vstack([quantile(0.5 + 0.5 * mids), rows])
 
 
-def shift_levels(rho: ArrayLike) -> np.ndarray:
+@functools.cache
+def _depth_table(window: str) -> tuple[np.ndarray, np.ndarray]:
+    """The depth table's rows for ``window`` (``rotsim/data/glint_depth_table.json``) at the
+    :data:`LEVELS` mid-probabilities (interpolated from its own), with the flat table as its
+    depth-0 rows and its smallest ``rho`` held down to ``rho = 0`` (the shift is linear in
+    ``rho`` there): depths, and rows (depth, rho, level)."""
+    text = resources.files("rotsim").joinpath("data/glint_depth_table.json").read_text()
+    data = json.loads(text)
+    rho, flat = _table()
+    if data["rho"] != list(rho[1:]) or data["levels"] != DEPTH_LEVELS:
+        raise ValueError("glint_depth_table.json's rho grid or levels differ from the flat table's")
+    rows = np.asarray(data["abs_shift_over_2rho"][window], dtype=float)
+    if rows.shape != (len(data["depth"]), rho.size - 1, DEPTH_LEVELS):
+        raise ValueError(f"glint_depth_table.json holds {rows.shape} quantiles for {window!r}")
+    mids, own = (np.arange(LEVELS) + 0.5) / LEVELS, (np.arange(DEPTH_LEVELS) + 0.5) / DEPTH_LEVELS
+    rows = np.apply_along_axis(lambda q: np.interp(mids, own, q), -1, rows)
+    rows = np.concatenate([rows[:, :1], rows], axis=1)
+    return np.concatenate([[0.0], data["depth"]]), np.concatenate([flat[None], rows])
+
+
+def _lerp(grid: np.ndarray, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``rows`` (grid, ...) interpolated linearly at each ``x``, held at the grid's ends."""
+    inside = np.clip(x, grid[0], grid[-1])
+    j = np.clip(np.searchsorted(grid, inside, side="right") - 1, 0, grid.size - 2)
+    f = ((inside - grid[j]) / (grid[j + 1] - grid[j])).reshape((-1,) + (1,) * (rows.ndim - 1))
+    return (1.0 - f) * rows[j] + f * rows[j + 1]
+
+
+def shift_levels(rho: ArrayLike, depth: float = 0.0, window: str = "rect") -> np.ndarray:
     """``|shift| / (2 rho w)`` at the :data:`LEVELS` mid-probabilities for each ``rho``: the
     table's rows interpolated linearly in ``rho``; beyond its last row the shift itself is
-    held (the beam bounds it), so the ratio falls as ``1 / rho``."""
+    held (the beam bounds it), so the ratio falls as ``1 / rho``.
+
+    ``depth`` (RMS, in range bins of ``window``'s range FFT, one of :data:`DEPTH_WINDOWS`):
+    the depth table's rows, interpolated linearly in depth too; beyond its deepest row (1 bin)
+    that row is held, which overstates the shift of a deeper body (its intervals too wide).
+    """
     r = np.asarray(rho, dtype=float).ravel()
+    if not (isinstance(depth, int | float) and math.isfinite(depth) and depth >= 0.0):
+        raise ValueError(f"depth is {depth!r}, expected a finite RMS depth >= 0 in range bins")
     grid, rows = _table()
-    inside = np.clip(r, 0.0, grid[-1])
-    j = np.clip(np.searchsorted(grid, inside, side="right") - 1, 0, grid.size - 2)
-    f = ((inside - grid[j]) / (grid[j + 1] - grid[j]))[:, None]
-    out = (1.0 - f) * rows[j] + f * rows[j + 1]
+    if depth > 0.0:
+        if window not in DEPTH_WINDOWS:
+            raise ValueError(f"window is {window!r}, expected one of {DEPTH_WINDOWS}")
+        depths, cube = _depth_table(window)
+        rows = _lerp(depths, cube, np.asarray([depth]))[0]
+    out = _lerp(grid, rows, r)
     return out * np.where(r > grid[-1], grid[-1] / np.where(r > 0.0, r, 1.0), 1.0)[:, None]
 
 

@@ -17,6 +17,7 @@ import xarray as xr
 from scipy import optimize, special
 
 from estimators import refine
+from rotsim import config as cfgmod
 from rotsim import expected, glint
 from rotsim.beam import GaussianBeam, TabulatedBeam
 from rotsim.config import RadarConfig
@@ -85,10 +86,14 @@ def test_beam_sigma_is_the_two_way_gaussian_width():
     assert glint.arm_factor(radar) == pytest.approx(2.0 * w**2 * k_arm, rel=1e-3)
 
 
-def _line_body(cfg: RadarConfig, lateral: np.ndarray, range_m: float) -> Scatterers:
-    """Equal isotropic scatterers across the line of sight at 90 deg, at the antenna's height."""
+def _line_body(
+    cfg: RadarConfig, lateral: np.ndarray, range_m: float, depth: np.ndarray | None = None
+) -> Scatterers:
+    """Equal isotropic scatterers across the line of sight at 90 deg, at the antenna's height
+    (``depth``: each one's offset along it)."""
     k = lateral.size
-    pos = np.stack([lateral, np.full(k, range_m), np.full(k, float(cfg.height_m))], axis=1)
+    along = range_m + (np.zeros(k) if depth is None else depth)
+    pos = np.stack([lateral, along, np.full(k, float(cfg.height_m))], axis=1)
     return Scatterers(
         pos=jnp.asarray(pos),
         vel=jnp.zeros((k, 3)),
@@ -190,6 +195,112 @@ def test_the_table_regenerates_and_meets_the_formula_at_small_rho():
         glint.interval_halfwidth(1.0, 1.0, beam_sigma=0.0)
 
 
+def _rect_response(x: np.ndarray, n: int = glint.SAMPLES) -> np.ndarray:
+    """|DFT| of a unit tone ``x`` bins off over ``n`` unwindowed samples, over its peak."""
+    return np.abs(np.sinc(x) / np.sinc(x / n))
+
+
+def test_a_deep_bodys_azimuth_glint_follows_the_depth_table():
+    """A body 0.1 m deep (half a range bin) is partly resolved in range: fitted in range and
+    azimuth together on the simulator's noise-free coherent map (scipy's curve_fit, the map's
+    own range axis), its shift follows the depth table and falls well inside the flat one."""
+    cfg = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267)
+    radar = with_config(Radar(), cfg)
+    rng_ax, angles = (np.asarray(a, dtype=float) for a in expected.physical_axes(cfg, "reference"))
+    w = math.degrees(glint.beam_sigma_rad(radar.beam))
+    dr = float(cfgmod.range_bin(cfg))
+    power = jax.jit(lambda s, g: expected.coherent_power(radar, s, g, leakage=False)[0])
+    r_m, n = 5.0, 120
+    key = jax.random.key(11)
+    z, rho, depth = [], [], []
+    for i in range(n):
+        kx, ky, kp = jax.random.split(jax.random.fold_in(key, i), 3)
+        lateral = 0.03 * np.asarray(jax.random.normal(kx, (30,)), dtype=float)
+        along = 0.1 * np.asarray(jax.random.normal(ky, (30,)), dtype=float)
+        scat = _line_body(cfg, lateral, r_m, along)
+        phase = jax.random.uniform(kp, (30,), maxval=2.0 * math.pi)
+        mag = np.sqrt(np.asarray(power(scat, jnp.exp(1j * phase)), dtype=float))  # frames, bins
+        fi, bi = np.unravel_index(np.argmax(mag), mag.shape)
+        na = np.abs(angles - angles[fi]) <= 1.5 * w
+        nb = np.abs(np.arange(mag.shape[1]) - bi) <= glint.RANGE_WINDOW
+        a_grid, r_grid = np.meshgrid(angles[na], rng_ax[nb], indexing="ij")
+
+        def model(xy, a, s, r0):
+            x, y = xy
+            return a * np.exp(-((x - s) ** 2) / (4.0 * w * w)) * _rect_response((y - r0) / dr)
+
+        (_, peak, _), _ = optimize.curve_fit(
+            model,
+            (a_grid.ravel(), r_grid.ravel()),
+            mag[np.ix_(na, nb)].ravel(),
+            p0=(mag.max(), angles[fi], rng_ax[bi]),
+        )
+        centre = np.degrees(np.mean(np.arctan2(r_m + along, lateral)))
+        lat, dep = glint.body_spread(cfg, radar.beam, scat)
+        scale = float(glint.angle_scale_deg(radar, lat[0], r_m))
+        z.append(abs(peak - centre) / scale)
+        rho.append(scale / (2.0 * w))
+        depth.append(dep[0] / dr)
+    z = np.array(z)
+    rho_mean, depth_mean = float(np.mean(rho)), float(np.mean(depth))
+    assert 0.2 < rho_mean < 0.24 and 0.45 < depth_mean < 0.55  # the body drawn
+    mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
+    deep = glint.shift_levels(rho_mean, depth_mean, "rect")[0]
+    flat = glint.shift_levels(rho_mean)[0]
+    se_frac = math.sqrt(0.09 / n)
+    assert abs(np.mean(z <= np.interp(0.9, mids, deep)) - 0.9) < 4.0 * se_frac
+    assert np.mean(z <= np.interp(0.9, mids, flat)) > 0.9 + 2.0 * se_frac
+    # the median within 4 SE, with the table's own density there
+    density = 0.1 / (np.interp(0.55, mids, deep) - np.interp(0.45, mids, deep))
+    se_median = math.sqrt(0.25 / n) / density
+    assert abs(np.median(z) - np.interp(0.5, mids, deep)) < 4.0 * se_median
+
+
+def test_the_depth_table_regenerates_and_narrows_with_depth():
+    from experiments.glint_table import DEPTH_OUT, RHO, depth_row
+
+    table = json.loads(DEPTH_OUT.read_text())
+    assert table["rho"] == [float(r) for r in RHO] and table["depth"] == list(glint.DEPTHS)
+    w, j, i = 1, 2, 4  # hann, 0.35 bin, rho 0.047
+    again = depth_row(w, j, i, table["draws"])
+    stored = table["abs_shift_over_2rho"][glint.DEPTH_WINDOWS[w]][j][i]
+    # matmul's sums may be ordered otherwise by another BLAS build: not bit for bit
+    np.testing.assert_allclose([float(f"{v:.6g}") for v in again], stored, rtol=1e-5)
+    mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
+    for window in glint.DEPTH_WINDOWS:
+        # at small rho each deeper row's 90% point is under the shallower one's, and under X's
+        q90 = [np.interp(0.9, mids, glint.shift_levels(0.05, q, window)[0]) for q in glint.DEPTHS]
+        assert np.all(np.diff(q90) < 0.0), (window, q90)
+        assert q90[0] < np.interp(0.9, mids, glint.shift_levels(0.05)[0])
+    # the Hann window's wider response resolves less: its rows glint more than rect's
+    for q in glint.DEPTHS:
+        hann, rect = glint.shift_levels(0.05, q, "hann")[0], glint.shift_levels(0.05, q, "rect")[0]
+        assert np.interp(0.9, mids, hann) > np.interp(0.9, mids, rect), q
+
+
+def test_shift_levels_in_depth_interpolate_hold_and_check():
+    flat = glint.shift_levels([0.05, 0.3])
+    np.testing.assert_array_equal(glint.shift_levels([0.05, 0.3], 0.0, "hann"), flat)
+    lo, hi = (glint.shift_levels([0.05, 0.3], q, "rect") for q in glint.DEPTHS[:2])
+    mid = glint.shift_levels([0.05, 0.3], 0.5 * (glint.DEPTHS[0] + glint.DEPTHS[1]), "rect")
+    np.testing.assert_allclose(mid, 0.5 * (lo + hi), rtol=1e-12)
+    deepest = glint.shift_levels([0.05, 0.3], glint.DEPTHS[-1], "rect")
+    np.testing.assert_array_equal(glint.shift_levels([0.05, 0.3], 3.0, "rect"), deepest)
+    # the interval with depth: narrower than the flat table's, the same at depth 0
+    wide = glint.interval_halfwidth(0.5, 3.0, beam_sigma=13.3)
+    deep = glint.interval_halfwidth(0.5, 3.0, beam_sigma=13.3, depth=0.5)
+    assert deep < 0.8 * wide
+    assert glint.interval_halfwidth(0.5, 3.0, beam_sigma=13.3, depth=0.0, window="hann") == wide
+    with pytest.raises(ValueError, match="window"):
+        glint.shift_levels(0.1, 0.2, "hamming")
+    with pytest.raises(ValueError, match="depth"):
+        glint.shift_levels(0.1, -0.2)
+    with pytest.raises(ValueError, match="beam_sigma"):
+        glint.interval_halfwidth(0.5, 3.0, depth=0.2)
+    with pytest.raises(ValueError, match="depth"):
+        glint.shift_quantiles(0.1, jax.random.key(0), depth=float("inf"))
+
+
 def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
     table = pd.DataFrame(
         {
@@ -222,9 +333,18 @@ def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
     np.testing.assert_allclose(out["angle_glint_deg"][:2], scale)
     np.testing.assert_allclose(out["range_glint_m"][:2], 0.03)
     w = math.degrees(glint.beam_sigma_rad(radar.beam))
-    h = glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w)
+    # the map stores no window: an unwindowed range FFT, the prior's depth in its bins
+    depth = 0.03 / float(cfgmod.range_bin(radar.config))
+    h = glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w, depth=depth)
     np.testing.assert_allclose(out["angle_hi"][:2] - out["angle_deg"][:2], h)
     np.testing.assert_allclose(out["angle_deg"][:2] - out["angle_lo"][:2], h)
+    assert np.all(h < glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w))
+    for window, want in (("hann", "hann"), ("hamming", None)):  # hamming: not in the table
+        ds_w = xr.Dataset(attrs={"config": json.dumps({"window": window})})
+        out_w = refine.detect_refined(ds_w, radar=radar, glint=spread)
+        opts = {"depth": depth, "window": want} if want else {}
+        h_w = glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w, **opts)
+        np.testing.assert_allclose(out_w["angle_hi"][:2] - out_w["angle_deg"][:2], h_w)
     wider = (out["range_hi"] - out["range_lo"]) > (plain["range_hi"] - plain["range_lo"])
     assert wider[:2].all()
     assert out.iloc[2][["angle_lo", "angle_hi", "range_glint_m"]].isna().all()

@@ -203,12 +203,15 @@ def _with_glint(
 
 
 def _range_window(ds: xr.Dataset) -> str:
-    """The window of the map's range FFT: its stored one (``calibrated`` mode), else none."""
+    """The window of the map's range FFT, as the fit takes it: a ``calibrated`` map's stored
+    one (Hann if it stores none); the other modes have none."""
+    if ds.attrs.get("mode") != "calibrated":
+        return "rect"
     try:
         stored = json.loads(ds.attrs["config"]).get("window")
     except (KeyError, TypeError, AttributeError, json.JSONDecodeError):
         stored = None
-    return stored if isinstance(stored, str) else "rect"
+    return stored if isinstance(stored, str) and stored else "hann"
 
 
 def with_focus(

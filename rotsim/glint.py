@@ -34,15 +34,20 @@ many comparable scatterers (one dominant scatterer, as a car's specular face, gl
 the intervals of :func:`interval_halfwidth` are then conservative, too wide).
 
 Depth: the argument above takes every scatterer in one range cell. A body as deep as a fifth
-of the range bin or more is partly resolved in range: its scatterers' range responses differ
-in phase from bin to bin, so each bin sees its own interference and its own fades, and a fit
-over the map's window in range and azimuth (as :func:`estimators.fit.fit_map` does) averages
-their log-slopes. That fills the deep fades that make ``X``'s tail, and the shift falls under
-``X``'s: on this rotor a body 0.035 m deep (0.18 bin, unwindowed) at ``rho`` 0.08 has its
-90% point at 1.47 where the flat table has 1.96 (median 0.49 against 0.59).
-:func:`shift_quantiles` with ``depth=`` holds it, by Monte Carlo over a body Gaussian in
-azimuth and in depth, fitted in both; its table (``rotsim/data/glint_depth_table.json``, for
-the unwindowed and the Hann range FFT) is read by :func:`interval_halfwidth` with ``depth=``.
+of the range bin or more is partly resolved in range: each range bin weights its scatterers by
+their own range responses (a bin beside the body's sees each about in proportion to its
+offset in range, so its sum is uncorrelated with the body's bin's), so each bin sees its own
+interference and its own fades, and a fit over the map's window in range and azimuth (as
+:func:`estimators.fit.fit_map` does) averages their log-slopes. That fills the deep fades
+that make ``X``'s tail, and the shift falls under ``X``'s: on this rotor a body 0.035 m deep
+(0.18 bin, unwindowed) at ``rho`` 0.08 has its 90% point at 1.47 where the flat table has
+1.96 (median 0.49 against 0.59). :func:`shift_quantiles` with ``depth=`` holds it, by Monte
+Carlo over a body Gaussian in azimuth and in depth, fitted in both; its table
+(``rotsim/data/glint_depth_table.json``, for the unwindowed and the Hann range FFT) is read by
+:func:`interval_halfwidth` with ``depth=``. The Monte Carlo is noise-free: the side bins that
+fill the fades hold about ``depth`` of the body's bin's amplitude (-15 dB at 0.18 bin), so
+for a target near the floor, where noise hides them, the depth table's glint is too small;
+its noise term is then the larger one. Beyond one bin deep it is untested.
 """
 
 from __future__ import annotations
@@ -374,9 +379,12 @@ def _depth_shifts(
     half_u = int(round(_WINDOW / (_U[1] - _U[0])))
     ou, ob = np.arange(-half_u, half_u + 1), np.arange(-RANGE_WINDOW, RANGE_WINDOW + 1)
     iu, ib = pu[:, None] + ou[None, :], pb[:, None] + ob[None, :]
-    mu, mb = (iu >= 0) & (iu < _U.size), (ib >= 0) & (ib < bins.size)
+    cu = np.clip(iu, 0, _U.size - 1)
+    # the azimuth window as the depth-0 path draws it (its rounding included), on the grid
+    mu = (iu == cu) & (np.abs(_U[cu] - _U[pu][:, None]) <= _WINDOW)
+    mb = (ib >= 0) & (ib < bins.size)
     r = np.arange(m)[:, None, None]
-    win = mag[r, np.clip(ib, 0, bins.size - 1)[:, :, None], np.clip(iu, 0, _U.size - 1)[:, None]]
+    win = mag[r, np.clip(ib, 0, bins.size - 1)[:, :, None], cu[:, None]]
     win = win * (mb[:, :, None] & mu[:, None, :])
     # a point's map at each trial (range, shift) offset from the peak; A is linear, as above
     du = ou * (_U[1] - _U[0])
@@ -431,6 +439,11 @@ def _depth_table(window: str) -> tuple[np.ndarray, np.ndarray]:
     rho, flat = _table()
     if data["rho"] != list(rho[1:]) or data["levels"] != DEPTH_LEVELS:
         raise ValueError("glint_depth_table.json's rho grid or levels differ from the flat table's")
+    if data["samples"] != SAMPLES or data["range_window_bins"] != RANGE_WINDOW:
+        raise ValueError(
+            f"glint_depth_table.json was made for {data['samples']} samples and a "
+            f"{data['range_window_bins']}-bin window, expected {SAMPLES} and {RANGE_WINDOW}"
+        )
     rows = np.asarray(data["abs_shift_over_2rho"][window], dtype=float)
     if rows.shape != (len(data["depth"]), rho.size - 1, DEPTH_LEVELS):
         raise ValueError(f"glint_depth_table.json holds {rows.shape} quantiles for {window!r}")

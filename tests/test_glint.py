@@ -210,7 +210,7 @@ def test_a_deep_bodys_azimuth_glint_follows_the_depth_table():
     w = math.degrees(glint.beam_sigma_rad(radar.beam))
     dr = float(cfgmod.range_bin(cfg))
     power = jax.jit(lambda s, g: expected.coherent_power(radar, s, g, leakage=False)[0])
-    r_m, n = 5.0, 120
+    r_m, n = 5.0, 300
     key = jax.random.key(11)
     z, rho, depth = [], [], []
     for i in range(n):
@@ -246,14 +246,20 @@ def test_a_deep_bodys_azimuth_glint_follows_the_depth_table():
     assert 0.2 < rho_mean < 0.24 and 0.45 < depth_mean < 0.55  # the body drawn
     mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
     deep = glint.shift_levels(rho_mean, depth_mean, "rect")[0]
+    shallow = glint.shift_levels(rho_mean, 0.4 * depth_mean, "rect")[0]  # 0.2 bin
     flat = glint.shift_levels(rho_mean)[0]
     se_frac = math.sqrt(0.09 / n)
     assert abs(np.mean(z <= np.interp(0.9, mids, deep)) - 0.9) < 4.0 * se_frac
+    # the flat table, and the depth table at 0.2 bin, would hold too many
     assert np.mean(z <= np.interp(0.9, mids, flat)) > 0.9 + 2.0 * se_frac
-    # the median within 4 SE, with the table's own density there
+    assert np.mean(z <= np.interp(0.9, mids, shallow)) > 0.9 + 2.0 * se_frac
+    # the median within 4 SE, with the table's own density there, and nearer the body's own
+    # depth's row than the shallower one's
     density = 0.1 / (np.interp(0.55, mids, deep) - np.interp(0.45, mids, deep))
     se_median = math.sqrt(0.25 / n) / density
-    assert abs(np.median(z) - np.interp(0.5, mids, deep)) < 4.0 * se_median
+    median = np.median(z)
+    assert abs(median - np.interp(0.5, mids, deep)) < 4.0 * se_median
+    assert abs(median - np.interp(0.5, mids, deep)) < abs(median - np.interp(0.5, mids, shallow))
 
 
 def test_the_depth_table_regenerates_and_narrows_with_depth():
@@ -261,11 +267,11 @@ def test_the_depth_table_regenerates_and_narrows_with_depth():
 
     table = json.loads(DEPTH_OUT.read_text())
     assert table["rho"] == [float(r) for r in RHO] and table["depth"] == list(glint.DEPTHS)
-    w, j, i = 1, 2, 4  # hann, 0.35 bin, rho 0.047
+    w, j, i = 1, 2, 4  # hann, 0.35 bin, rho 0.050
     again = depth_row(w, j, i, table["draws"])
     stored = table["abs_shift_over_2rho"][glint.DEPTH_WINDOWS[w]][j][i]
-    # matmul's sums may be ordered otherwise by another BLAS build: not bit for bit
-    np.testing.assert_allclose([float(f"{v:.6g}") for v in again], stored, rtol=1e-5)
+    # stored to 6 digits; matmul's sums may be ordered otherwise by another BLAS build
+    np.testing.assert_allclose(again, stored, rtol=1e-4)
     mids = (np.arange(glint.LEVELS) + 0.5) / glint.LEVELS
     for window in glint.DEPTH_WINDOWS:
         # at small rho each deeper row's 90% point is under the shallower one's, and under X's
@@ -339,8 +345,11 @@ def test_refined_intervals_widen_by_the_glint_about_the_estimate(monkeypatch):
     np.testing.assert_allclose(out["angle_hi"][:2] - out["angle_deg"][:2], h)
     np.testing.assert_allclose(out["angle_deg"][:2] - out["angle_lo"][:2], h)
     assert np.all(h < glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w))
-    for window, want in (("hann", "hann"), ("hamming", None)):  # hamming: not in the table
-        ds_w = xr.Dataset(attrs={"config": json.dumps({"window": window})})
+    # a calibrated map's stored window (Hann if none, as the fit takes it); hamming: not in
+    # the table, the flat one
+    for window, want in (("hann", "hann"), (None, "hann"), ("hamming", None)):
+        attrs = {"mode": "calibrated", "config": json.dumps({"window": window})}
+        ds_w = xr.Dataset(attrs=attrs)
         out_w = refine.detect_refined(ds_w, radar=radar, glint=spread)
         opts = {"depth": depth, "window": want} if want else {}
         h_w = glint.interval_halfwidth(np.array([0.5, 1.0]), scale, beam_sigma=w, **opts)

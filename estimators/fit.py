@@ -178,6 +178,16 @@ def map_radar(ds: xr.Dataset, radar: Radar | None = None) -> Radar:
     return Radar(config=cfgmod.from_dict(stored))
 
 
+def map_window(ds: xr.Dataset) -> str:
+    """The window the map's model takes: a ``calibrated`` map's stored one, Hann if it stores
+    none (the other modes' models take none, whatever it names)."""
+    try:
+        stored = json.loads(ds.attrs["config"]).get("window")
+    except (KeyError, TypeError, AttributeError, json.JSONDecodeError):
+        stored = None
+    return stored if isinstance(stored, str) and stored else "hann"
+
+
 def map_data(ds: xr.Dataset) -> tuple[np.ndarray, int]:
     """The receivers' mean map in the mode's linear quantity (angle, range), and their count."""
     check_map(ds, "ds")
@@ -289,7 +299,7 @@ def site_background(ds: xr.Dataset, empty: xr.Dataset, *, radar: Radar | None = 
     check_background(ds, empty)
     mode = str(ds.attrs.get("mode"))
     radar = map_radar(ds, radar)
-    window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
+    window = map_window(ds)
     values, n_rx = map_data(empty)
     total = expected.power_from_map(radar, jnp.asarray(values), mode=mode, window_name=window)
     leak = expected.map_leakage_power(radar, mode, window)
@@ -1001,7 +1011,7 @@ def fit_map(
         else detections,
         dtype=float,
     ).reshape(-1, 2)
-    window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
+    window = map_window(ds)
     static = None if background is None else site_background(ds, background, radar=radar)
     coherent = leakage == "coherent" and leakage_coherent(ds)
     problem = make_problem(radar, mode, window, n_rx, static, data.shape, coherent)

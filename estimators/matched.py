@@ -35,7 +35,6 @@ target's range side lobes) still reaches the threshold.
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 
@@ -45,7 +44,7 @@ import xarray as xr
 from scipy import ndimage
 from scipy.signal import fftconvolve
 
-from estimators.fit import check_background, map_data, map_radar
+from estimators.fit import check_background, map_data, map_radar, map_window
 from rotsim import config as cfgmod
 from rotsim import expected
 from rotsim.dataset import check_map
@@ -192,7 +191,7 @@ def _statistic(
     if mode not in expected.maps.MODES:
         raise ValueError(f"map mode is {mode!r}, expected one of {expected.maps.MODES}")
     radar = map_radar(ds, radar)
-    window = str(json.loads(ds.attrs["config"]).get("window") or "hann")
+    window = map_window(ds)
     h = template(radar, mode, window, offsets=offsets)
     r, valid = _residual(ds, background)
     masked = np.where(valid, r, np.nan)

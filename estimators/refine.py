@@ -36,7 +36,6 @@ False). ``detected_by`` says which: ``map`` or ``phase``.
 
 from __future__ import annotations
 
-import json
 import math
 
 import jax
@@ -44,7 +43,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar
+from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar, map_window
 from rotsim import config as cfgmod
 from rotsim import glint as glintmod
 from rotsim.glint import Spread
@@ -203,15 +202,9 @@ def _with_glint(
 
 
 def _range_window(ds: xr.Dataset) -> str:
-    """The window of the map's range FFT, as the fit takes it: a ``calibrated`` map's stored
-    one (Hann if it stores none); the other modes have none."""
-    if ds.attrs.get("mode") != "calibrated":
-        return "rect"
-    try:
-        stored = json.loads(ds.attrs["config"]).get("window")
-    except (KeyError, TypeError, AttributeError, json.JSONDecodeError):
-        stored = None
-    return stored if isinstance(stored, str) and stored else "hann"
+    """The window of the map's range FFT, as the fit takes it (:func:`map_window`); the modes
+    other than ``calibrated`` have none."""
+    return map_window(ds) if ds.attrs.get("mode") == "calibrated" else "rect"
 
 
 def with_focus(

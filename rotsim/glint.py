@@ -299,7 +299,7 @@ def shift_quantiles(
 
     ``depth > 0``: the body also has Gaussian range offsets of RMS ``depth`` range bins, each
     scatterer's range response that of ``window``'s FFT of :data:`SAMPLES` samples
-    (:func:`rotsim.expected.window_transform`, complex: its phase turns from bin to bin). The
+    (:func:`rotsim.expected.window_transform`, complex). The
     noise-free magnitude map over range bins and ``u`` is fitted as the fit does, with a
     point's range response times its beam, over :data:`RANGE_WINDOW` bins and ``1.5 w`` about
     the map's peak, on a grid of range and ``s`` (a parabola in ``s`` at the best range).
@@ -308,10 +308,7 @@ def shift_quantiles(
     """
     if not rho > 0.0:
         raise ValueError(f"rho is {rho!r}, expected > 0")
-    if not (math.isfinite(depth) and depth >= 0.0):
-        raise ValueError(f"depth is {depth!r}, expected a finite RMS depth >= 0 in range bins")
-    if depth > 0.0 and window not in DEPTH_WINDOWS:
-        raise ValueError(f"window is {window!r}, expected one of {DEPTH_WINDOWS}")
+    _check_depth(depth, window)
     out = []
     for start in range(0, draws, chunk):
         idx = np.arange(start, min(start + chunk, draws))
@@ -326,6 +323,14 @@ def shift_quantiles(
             out.append(_profile_shifts(rho, d, psi))
     t = np.abs(np.concatenate(out)) / (2.0 * rho)
     return np.quantile(t, (np.arange(levels) + 0.5) / levels)
+
+
+def _check_depth(depth: float, window: str) -> None:
+    """A depth (RMS, range bins) the tables take, and a window they hold where it is > 0."""
+    if not (isinstance(depth, int | float) and math.isfinite(depth) and depth >= 0.0):
+        raise ValueError(f"depth is {depth!r}, expected a finite RMS depth >= 0 in range bins")
+    if depth > 0.0 and window not in DEPTH_WINDOWS:
+        raise ValueError(f"window is {window!r}, expected one of {DEPTH_WINDOWS}")
 
 
 def _profile_shifts(rho: float, d: np.ndarray, psi: np.ndarray) -> np.ndarray:
@@ -468,15 +473,12 @@ def shift_levels(rho: ArrayLike, depth: float = 0.0, window: str = "rect") -> np
 
     ``depth`` (RMS, in range bins of ``window``'s range FFT, one of :data:`DEPTH_WINDOWS`):
     the depth table's rows, interpolated linearly in depth too; beyond its deepest row (1 bin)
-    that row is held, which overstates the shift of a deeper body (its intervals too wide).
+    that row is held, untested there.
     """
     r = np.asarray(rho, dtype=float).ravel()
-    if not (isinstance(depth, int | float) and math.isfinite(depth) and depth >= 0.0):
-        raise ValueError(f"depth is {depth!r}, expected a finite RMS depth >= 0 in range bins")
+    _check_depth(depth, window)
     grid, rows = _table()
     if depth > 0.0:
-        if window not in DEPTH_WINDOWS:
-            raise ValueError(f"window is {window!r}, expected one of {DEPTH_WINDOWS}")
         depths, cube = _depth_table(window)
         rows = _lerp(depths, cube, np.asarray([depth]))[0]
     out = _lerp(grid, rows, r)

@@ -224,7 +224,9 @@ def report_lines(**extra) -> list[str]:
 
 
 def test_same_seed_same_table_for_any_worker_count(tmp_path):
-    opts = dict(method="cfar", source="map", cases=["e", "aa"], frames=200, progress=False)
+    opts = dict(
+        method="cfar", source="map", cases=["e", "aa"], frames=200, background=True, progress=False
+    )
     a = run(tmp_path / "a", **opts)
     b = run(tmp_path / "b", workers=2, **opts)
     assert a["table3"] == b["table3"]

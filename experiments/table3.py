@@ -193,27 +193,6 @@ def estimate(
     )
 
 
-def simulate_job(
-    case: str,
-    index: int,
-    seed: int,
-    method: str,
-    text_car: bool,
-    frames: int | None,
-    background: bool = False,
-):
-    """One case's map and, with ``background``, its empty site's (None without): what
-    :func:`score_case` estimates on, as a job of its own for :func:`run`'s workers."""
-    scene = case_scene(case, text_car=text_car, frames=frames)
-    key = jax.random.fold_in(jax.random.key(seed), index)
-    from estimators.refine import PHASE_METHODS
-
-    focus = method in PHASE_METHODS
-    ds = simulate_case(scene, key, profiles=focus)
-    empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
-    return ds, empty
-
-
 def score_case(
     case: str,
     index: int,
@@ -226,20 +205,19 @@ def score_case(
     glint: Spread | None = None,
     leakage: str = "power",
     match: str = "nominal",
-    simulated=None,
 ) -> tuple[list[dict], dict, pd.DataFrame]:
     """Simulate, estimate and match one case: its targets.csv rows, its cases.csv row and its
     detections (detections.csv: every estimate, with the target it is paired with).
-    ``simulated``: the case's maps from :func:`simulate_job` (the same arguments), not made
-    again.
 
     A top-level function of plain arguments, so worker processes can run it.
     """
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
-    if simulated is None:
-        simulated = simulate_job(case, index, seed, method, text_car, frames, background)
-    ds, empty = simulated
+    from estimators.refine import PHASE_METHODS
+
+    focus = method in PHASE_METHODS
+    ds = simulate_case(scene, key, profiles=focus)
+    empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
     with tempfile.TemporaryDirectory() as tmp:
         det = estimate(
             ds,
@@ -301,12 +279,6 @@ def score_case(
         "gospa": metrics.gospa(truth_xy, est_xy)["total"],
     }
     return rows, summary, detections
-
-
-def _simulate_args(job: tuple) -> tuple:
-    """:func:`simulate_job`'s arguments from :func:`score_case`'s."""
-    case, index, seed, method, _, text_car, frames, background, *_ = job
-    return case, index, seed, method, text_car, frames, background
 
 
 def truth_positions(t, match: str) -> np.ndarray:
@@ -409,22 +381,16 @@ def run(
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = multiprocessing.get_context("spawn")
-        # the workers share this process's compilation cache. The first case goes whole, the
-        # others' simulations next and their estimates as those come back: while one worker
-        # compiles the estimator's programs (a minute or two, the same in every process), the
-        # others simulate, and then read those programs from the cache, not compile them again
+        # the workers share this process's compilation cache
         with ProcessPoolExecutor(
             max_workers=workers,
             mp_context=ctx,
             initializer=jaxcache.share,
             initargs=(jaxcache.current(),),
         ) as pool:
-            futures = [pool.submit(score_case, *jobs[0])]
-            sims = [pool.submit(simulate_job, *_simulate_args(job)) for job in jobs[1:]]
-            futures[0].add_done_callback(lambda _: bar.update())
-            for job, sim in zip(jobs[1:], sims, strict=True):
-                futures.append(pool.submit(score_case, *job, simulated=sim.result()))
-                futures[-1].add_done_callback(lambda _: bar.update())
+            futures = [pool.submit(score_case, *job) for job in jobs]
+            for f in futures:
+                f.add_done_callback(lambda _: bar.update())
             results = [f.result() for f in futures]
     bar.close()
     for case_rows, case_summary, case_detections in results:

@@ -26,7 +26,7 @@ import jax
 import numpy as np
 
 from rotsim import glint
-from rotsim.atomic import atomic_path
+from rotsim.atomic import write_text
 
 TABLE_TAG = 0x611A
 DEPTH_TAG = 0x611B
@@ -104,11 +104,6 @@ def build_depth(draws: int) -> dict:
     }
 
 
-def _write(table: dict, out: Path) -> None:
-    with atomic_path(out) as tmp:
-        tmp.write_text(json.dumps(table) + "\n")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description="the glint tables")
     ap.add_argument("--draws", type=int, default=4000)
@@ -118,12 +113,12 @@ def main() -> None:
     a = ap.parse_args()
     if a.table in ("flat", "both"):
         table = build(a.draws)
-        _write(table, a.out)
+        write_text(a.out, json.dumps(table) + "\n")
         for r, q in zip(table["rho"], table["abs_shift_over_2rho"], strict=True):
             print(f"rho {r:7.4f}: median {q[len(q) // 2]:.3f}, 90% {np.quantile(q, 0.9):.3f}")
     if a.table in ("depth", "both"):
         table = build_depth(a.draws)
-        _write(table, a.depth_out)
+        write_text(a.depth_out, json.dumps(table) + "\n")
         for name, cube in table["abs_shift_over_2rho"].items():
             for depth, rows in zip(table["depth"], cube, strict=True):
                 q90 = [float(np.quantile(q, 0.9)) for q in rows[::6]]

@@ -45,6 +45,7 @@ import xarray as xr
 
 from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar, map_window
 from rotsim import config as cfgmod
+from rotsim import expected
 from rotsim import glint as glintmod
 from rotsim.glint import Spread
 from rotsim.signal import Radar
@@ -181,7 +182,8 @@ def _with_glint(
     }
     # in azimuth the beam bounds a large shift and the body's depth fills its fades (the Monte
     # Carlo tables); in range the classic glint is taken as it is
-    window = _range_window(ds)
+    # the map's range FFT's window, as the fit takes it
+    window = expected.fft_window(str(ds.attrs.get("mode")), map_window(ds))
     depth = glint.depth_m / float(cfgmod.range_bin(radar.config))
     angle = {
         "beam_sigma": math.degrees(glintmod.beam_sigma_rad(radar.beam)),
@@ -199,12 +201,6 @@ def _with_glint(
         out[f"{q}_lo"], out[f"{q}_hi"] = mid - h, mid + h
         out[f"{q}_glint_{unit}"] = scales[q]
     return out
-
-
-def _range_window(ds: xr.Dataset) -> str:
-    """The window of the map's range FFT, as the fit takes it (:func:`map_window`); the modes
-    other than ``calibrated`` have none."""
-    return map_window(ds) if ds.attrs.get("mode") == "calibrated" else "rect"
 
 
 def with_focus(

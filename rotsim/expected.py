@@ -501,7 +501,7 @@ def map_leakage_power(
 ) -> Float[Array, " bins"]:
     """:func:`leakage_power` on the map's bins of ``mode`` (its FFT bins, with the window
     ``calibrated`` applies; the other modes take the FFT without one)."""
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     _, fft_bins = map_bins(radar.config, mode, bins)
     return leakage_power(radar, win)[fft_bins]
 
@@ -530,7 +530,7 @@ def map_constants(radar: Radar, mode: str = "reference", window_name: str = "han
     functions take it); index them with the map's bin indices."""
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     _, fft_bins = map_bins(radar.config, mode, None)
     return MapConstants(
         noise=noise_power_per_bin(radar, mode=mode, window_name=window_name),
@@ -596,6 +596,12 @@ def expected_map(
     )
 
 
+def fft_window(mode: str, window_name: str) -> str:
+    """The window of ``mode``'s range FFT: ``calibrated`` applies ``window_name``, the other
+    modes take the FFT without one ("rect")."""
+    return window_name if mode == "calibrated" else "rect"
+
+
 def map_bins(cfg: RadarConfig, mode: str, bins: Array | None) -> tuple[Array, Array]:
     """The mode's map indices and the FFT bins they hold (reference and magnitude keep true
     bins 1 .. keep)."""
@@ -636,7 +642,7 @@ def _frame_echoes(radar: Radar, scat: Scatterers, mode, window_name, frames, bin
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     _, fft_bins = map_bins(cfg, mode, bins)
     times = _frame_times(cfg) if frames is None else _frame_times(cfg)[frames]
     return win, fft_bins, echomod.echoes(cfg, radar.beam, scat, times)
@@ -713,7 +719,7 @@ def map_from_power(
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     index, _ = map_bins(cfg, mode, bins)
     if constants is None:
         noise = noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
@@ -757,7 +763,7 @@ def power_from_map(
     if mode not in maps.MODES:
         raise ValueError(f"mode is {mode!r}, expected one of {maps.MODES}")
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     values = jnp.asarray(values)
     sigma2 = floor_scale * noise_power_per_bin(radar, mode=mode, window_name=window_name, bins=bins)
     sigma2 = jnp.broadcast_to(sigma2, values.shape)
@@ -782,7 +788,7 @@ def noise_power_per_bin(
     """``E|FFT(noise)|^2`` of one chirp in each of the mode's map bins (FFT counts^2): the
     floor of :func:`rotsim.signal.noise_floor` times the window's energy."""
     cfg = radar.config
-    win = window_name if mode == "calibrated" else "rect"
+    win = fft_window(mode, window_name)
     _, fft_bins = map_bins(cfg, mode, bins)
     wsum2 = float(np.sum(maps.window(win, cfg.samples) ** 2))
     return wsum2 * noise_floor(radar)[fft_bins]

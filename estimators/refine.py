@@ -185,11 +185,12 @@ def _with_glint(
     # the map's range FFT's window, as the fit takes it
     window = expected.fft_window(str(ds.attrs.get("mode")), map_window(ds))
     depth = glint.depth_m / float(cfgmod.range_bin(radar.config))
+    # a window the depth table lacks: the flat table's wider intervals
+    tabled = window in glintmod.DEPTH_WINDOWS
     angle = {
         "beam_sigma": math.degrees(glintmod.beam_sigma_rad(radar.beam)),
-        # a window the depth table lacks: the flat table's wider intervals
-        "depth": depth if window in glintmod.DEPTH_WINDOWS else 0.0,
-        "window": window if window in glintmod.DEPTH_WINDOWS else "rect",
+        "depth": depth if tabled else 0.0,
+        "window": window if tabled else "rect",
     }
     options = {"angle": angle, "range": {}}
     out = out.copy()

@@ -1,42 +1,12 @@
 """A constant-false-alarm-rate (CFAR) detector on range-angle maps: the classical baseline.
 
-The rotating radar's map is a 2-D image of power over (angle, range). A CFAR detector compares
-every cell under test (CUT) with a threshold scaled from the power of its neighbours: the
-*training* cells of a rectangular annulus around it, beyond a rectangle of *guard* cells that
-keeps the target's own spread out of the estimate. For exponentially distributed power (the
-square-law detected output of complex Gaussian noise) the scale factor ``alpha`` follows from the
-wanted probability of false alarm ``pfa``:
-
-* cell averaging (CA): threshold = ``alpha`` x mean of the N training cells,
-  ``alpha = N (pfa**(-1/N) - 1)``;
-* ordered statistic (OS): threshold = ``alpha`` x the k-th smallest training cell,
-  ``k = round(os_rank N)``, with ``alpha`` solved numerically from the exact OS-CFAR false-alarm
-  probability ``pfa = prod_{i=0}^{k-1} (N - i) / (N - i + alpha)``.
-
-Power averaged over L independent looks (chirps, receivers) is Gamma(L) distributed instead;
-``looks=L`` generalises both scale factors (CA exactly through a Beta quantile, OS by numerical
-integration), and :func:`detect_cfar` measures L on the map by default.
-
-Functions, from the bottom up:
-
-* :func:`to_power` turns a map's ``intensity`` (any ``quantity``, linear or dB) into linear power;
-* :func:`background_subtract` removes a static clutter map recorded without targets;
-* :func:`cfar_2d` is the detector on a plain 2-D array of power;
-* :func:`group_detections` merges the detected cells into targets (power-weighted centroids);
-* :func:`detect_cfar` chains them on a map Dataset with windows given in metres and degrees.
-
-Edges and missing cells. CA uses only the training cells that exist: cells beyond the map edge
-and cells marked invalid (NaN power, or range bins / angle rows blanked to zero by the
-processing) are left out of the mean, and ``alpha`` is computed per cell from that cell's own N,
-so the false-alarm rate stays at ``pfa`` up to the edges. OS needs one N for the whole image
-(the rank filter has one footprint): the image is cropped to the bounding box of the valid
-cells, mirrored at that box's edges (``scipy.ndimage`` mode ``"reflect"``, ``d c b a | a b c
-d``), and invalid cells inside are filled with the median of the valid power. With
-``circular_angle=True`` (360-degree scans) the angle axis wraps around for both methods instead.
-
-The CFAR statistics assume independent cells. Adjacent angle rows of a rotating radar's map see
-overlapping beams, so on measured maps the realised false-alarm rate can differ from ``pfa``;
-the detector is still the standard baseline.
+Cell-averaging and ordered-statistic CFAR on a map's power, with guard and training windows in
+metres and degrees, the scale factor for exponential or Gamma(L) power (:func:`detect_cfar`
+measures the looks on the map), edges and blanked cells handled so that the false-alarm rate
+holds up to them, optional background subtraction and the grouping of detected cells into
+targets. From the bottom up: :func:`to_power`, :func:`background_subtract`, :func:`cfar_2d`,
+:func:`group_detections` and :func:`detect_cfar`. The method and its references are documented
+in :doc:`/estimators/cfar`.
 """
 
 from __future__ import annotations

@@ -1,49 +1,12 @@
 """Targets the magnitude map misses, detected on the complex profiles' phase (CLEAN on the focus).
 
-A magnitude map averages the chirps' and frames' magnitudes, so a weak echo sinks under the
-noise's Rice floor. The profiles (:func:`rotsim.dataset.profiles`) keep the phase: matched to
-the rotor arm's phase history (:mod:`estimators.focus`), the frames of a beam add coherently.
-On Table 2's sweeps 35 of the 39 targets the fit misses stand above noise's largest focused
-value over a whole map (``python -m experiments.coherent``).
-
-The detector, in the whitened profiles (each range bin over its noise floor, :func:`noise_floor`;
-the empty site's profiles subtracted when given):
-
-- The statistic. At each azimuth of the sweep (0.25 deg apart, the far field's steering) each
-  receiver's bins are correlated with the arm's phase history (``y_jk = s_j^H z_jk / |s_j|``),
-  then matched in range: for a tone ``delta`` bins off bin ``b``, ``sum_j |g^H y_j|^2`` over the
-  7 bins about ``b``, with ``g = C^-1 h / sqrt(h^H C^-1 h)``, ``h`` the Hann window's
-  transform of the tone and ``C`` the bins' noise correlation the window makes (-0.67 and
-  0.17 for bins one and two apart). On noise each is a Gamma variable of shape ``rx`` and
-  scale 1 (tested); a tone gives 86-89% of its unwindowed energy, against 61-66% in its own
-  bin. The largest over ``delta`` in quarter bins is taken.
-- The threshold: the Gamma's ``1 - pfa / cells`` quantile (:func:`threshold`), ``cells``
-  every cell tested: the bins scanned times the 4 offsets times the azimuths of the grid. That
-  bounds the false alarms from noise at ``pfa`` per map (Bonferroni; conservative, as
-  neighbouring cells correlate; on Table 2's maps 26.1 for ``pfa = 0.01``). One cell per
-  focus width (2 x :func:`estimators.focus.resolution_deg`) is too few: noise then passed
-  at about twice ``pfa``.
-- CLEAN: the largest value left is a component if it passes. Its azimuth is refined (0.01 deg
-  and a parabola, the exact near-field path at its bin's range, 3 bins), its range offset and
-  the receivers' amplitudes fitted (below), and the point's whole response (the steering times
-  the window's transform of the tone, over ``+-6`` bins) is subtracted from the profiles; the
-  bins it reaches are scanned again. Until nothing passes, or ``max_components``.
-- Components closer than ``merge_m`` (Cartesian, single linkage) are one object: a car's
-  faces and what CLEAN leaves about a strong echo. An object linked to a ``known`` detection
-  (the fit's) is that detection and is dropped; the others are returned.
-- Each new object's position is its first component's (the one CLEAN found first, with the
-  largest statistic at the time). The azimuth and its SD are the
-  focus's (:func:`estimators.focus.focus_detections`: its Cramer-Rao bound) on the profiles
-  with every other component removed. The range is the maximum likelihood of a tone between
-  bins, ``y_jk = c_j h_k(delta)`` over the 7 bins with the correlated noise and the
-  amplitudes ``c_j`` free; its SD is that model's Cramer-Rao bound. The RCS is ``|c|^2``, less
-  its noise, over the radar equation's amplitude for 1 m^2 at that range on the beam's peak
-  (in azimuth and elevation), the IF chain's gain and high-pass response included.
-
-What it needs: the focus's assumptions (still targets over the beam's dwell; see
-:mod:`estimators.focus`) and noise alone in most of each bin's frames (the whitening's
-median). What it cannot do: tell a weak target from a strong one's residue closer than
-``merge_m``.
+:func:`detect_coherent` whitens the profiles per range bin (:func:`noise_floor`), correlates
+them with the rotor arm's phase history at every azimuth of the sweep and matches them in range,
+thresholds the statistic at a false-alarm probability per map (:func:`threshold`), takes
+components by CLEAN until none passes, groups them into objects and drops those a known
+detection explains; each new object's range, azimuth, SDs and RCS come from the phase. The
+statistic, the threshold, CLEAN, what it needs and the references are documented in
+:doc:`/estimators/coherent`.
 """
 
 from __future__ import annotations
@@ -152,7 +115,7 @@ def detect_coherent(
     Returns
     -------
     pandas.DataFrame
-        :data:`COHERENT_COLUMNS`, a row per new object in CLEAN's order: slant range (m) and
+        ``COHERENT_COLUMNS``, a row per new object in CLEAN's order: slant range (m) and
         azimuth (deg), their Cramer-Rao SDs, RCS (dBsm), the whitened statistic of its
         first component, the focus's deflection and ``focus_ok`` (False: the focus found no
         peak inside its window or a deflection under 25, and the azimuth is CLEAN's), and the

@@ -1,24 +1,11 @@
 """The Cramer-Rao bound of range and angle from the expected map's Fisher information.
 
-A map pixel (the receivers' mean of one frame's chirp mean) is, by the central limit theorem
-over chirps, Gaussian with the model's mean ``m(theta)`` and variance ``v(theta)``
-(:func:`rotsim.expected.expected_map`). Pixels are independent (independent noise per frame,
-bin and receiver), so the Fisher information of all targets' (range, angle, RCS) is
-
-    F = sum over pixels of  dm/dtheta dm/dtheta^T / v  +  dv/dtheta dv/dtheta^T / (2 v^2),
-
-the second term the information in the variance (small: v changes little with a target). The
-bound on each parameter's SD is ``sqrt((F^-1)_ii)``: it depends on the configuration (chirp
-slope and samples through the range bin, frames and FoV through the angle bin, beamwidth), the
-target's RCS and range (SNR), and the other targets nearby.
-
-The same model bounds detection. A target's *deflection* ``D = sqrt(sum (m - m0)^2 / v0)``
-(``m0``, ``v0``: the map's mean and variance without it) is the mean of the best statistic
-for it, the matched filter's ``z`` (:mod:`estimators.matched`), whose null is standard normal;
-``D^2`` is the chi-square drop the fit's test asks for (25 at 5 sigma). A fluctuating target
-(Swerling I or III: its power drawn once per sweep) has ``z`` about ``D X``, ``X`` its power
-factor, so one sweep detects it at threshold ``z`` with probability
-``E_X[Phi(D X - z)]`` (:func:`detection_probability`): what no detector on that map can beat.
+:func:`cramer_rao` bounds each target's range, angle and RCS SDs for any configuration and SNR
+from the Fisher information of the map's pixels (:func:`rotsim.expected.expected_map`: Gaussian
+with the model's mean and variance). The same model bounds detection: :func:`deflection` gives
+each target's deflection, the mean of the best statistic for it, and
+:func:`detection_probability` the chance that one sweep shows a Swerling-faded target at a
+threshold. The derivation and the references are documented in :doc:`/estimators/uncertainty`.
 """
 
 from __future__ import annotations

@@ -1,102 +1,14 @@
 """Gradient-based refinement: fit the expected map (:mod:`rotsim.expected`) to a measured map.
 
-The morphological estimator and CFAR give each target to within a bin or two and several
-degrees. :func:`fit_map` refines range, angle and amplitude of all of them by weighted least
-squares of the map against the physics model, with optimistix's Levenberg-Marquardt.
-
-Why Levenberg-Marquardt and not Gauss-Newton: the misfit is far from quadratic a bin away from
-the optimum (the rectangular window's transform has side lobes, the Rice mean saturates, the
-beam is a Gaussian in angle), so undamped Gauss-Newton steps overshoot from the detectors'
-starts; LM's trust region damps those steps and becomes Gauss-Newton near the optimum, where its
-``J^T J`` gives the covariance.
-
-What is fitted, for every target: slant range from the antenna (m), azimuth (deg), RCS (dBsm,
-the amplitude through the radar equation) and the log of the noise floor of its window; for the
-map: a model-mismatch variance, by moments. Every target is fitted in its own *window* of the
-map (``2 window_m`` in range by ``2 window_deg`` in angle about its start, shifted inside the map
-at the edges) with all other targets in the model; the residuals ``(data - mean) / sqrt(var +
-mismatch)`` use the model's own variance (the Rice variance of the chirp mean, divided by the
-receivers averaged), held at the previous pass's estimate so the weights do not move the optimum.
-
-The steps:
-
-1. starts: the detections (default: the union of :func:`estimators.morph.detect_map` and
-   :func:`estimators.cfar.detect_cfar`, with a background also the matched filter's
-   :func:`estimators.matched.detect_matched`, merged within a bin and a degree), read off the map's
-   own axes and converted to physical range and angle (:func:`rotsim.expected.physical_axes`),
-   those within a bin and 2 deg of an earlier one merged into it (two starts on one target,
-   each solved with the other held, both wander off it);
-   the RCS from a grid of trial values, the floor from the window's median;
-2. multi-start: without a window (``reference`` and ``magnitude`` maps) the misfit has false
-   minima a fraction of a bin away, so every target is evaluated on a grid of range offsets
-   (+-2 bins, 1/8-bin steps) and RCS values, solved from the ``starts`` best grid points
-   (vmapped) and keeps the best solve. Starts are taken strongest first, as CLEAN takes the
-   brightest source (:func:`_initial_grid`): in rounds, each start evaluated and then solved
-   with the stronger starts whose windows share its pixels held at their solutions, so two
-   detections of one target (CFAR splits a beam-wide response) do not each explain it,
-   hold each other and both wander off;
-3. the mismatch variance by moments (mean squared residual less the model variance), the
-   weights recomputed, and every target refitted from its best start;
-4. pruning: of two that converge to the same place (within a bin and 2 deg) the stronger (RCS)
-   stays; then, with those duplicates gone, a target whose removal raises its window's
-   chi-square by less than ``min_delta_chi2`` times the window's residual correlation area
-   (step 6) is a false start and is dropped;
-5. the survivors re-windowed about their fits, the mismatch and weights recomputed, and every
-   target fitted once more with its neighbours at their new values: each target's optimistix
-   result code, steps, chi-square per degree of freedom and Gauss-Newton covariance
-   ``(J^T J)^-1`` come from this solve (for two targets within ``window_m`` in range and
-   ``2 window_deg`` in angle, one solve of both at once over both windows, :func:`_joint_pairs`:
-   the block solves zig-zag along the valley of two targets in one beam); then the weaker of
-   two targets in each other's window is tested with its neighbours refitted without it
-   (:func:`_absorbed`): where they explain its window to within ``min_delta_chi2`` times the
-   correlation area it is dropped and step 5 runs again (two solves on one body: on Table
-   2's fit the false alarms fell from 17 to 11, no target lost);
-6. the covariance scaled by the window's residual correlation area (:func:`correlation_area`):
-   the weights whiten each pixel, but the model mismatch (clutter, a person's several
-   scatterers, a car's extent) is structured, spread over a target's response, so neighbouring
-   residuals are alike and ``A`` correlated pixels carry the information of about one; without
-   the scaling the posterior's 90% intervals of the Table 2 scenes held 24% of the ranges.
-   On a map of the model plus its own noise the residuals are white and ``A`` is about 1.
-   The covariance itself is the sandwich ``B^-1 (J^T diag(r^2) J) B^-1`` (``B = J^T J``),
-   not ``B^-1``: the mismatch variance is one number per window, but a misfit that moves with
-   the target (a body's scatterers interfering as the beam turns) makes the residuals largest
-   where the target's Jacobian is, which only the sandwich sees (:func:`misfit_scale`). It
-   changes no estimate, only the intervals: on four Table 2 cases the fit's 90% angle
-   intervals held 10 of 13 targets, 8 with ``B^-1``.
-
-All targets are fitted at once in the sense that every window's model holds every target near
-it, but the solves are block-coordinate (each target's four parameters with its neighbours held,
-two passes), not one Levenberg-Marquardt over all parameters: that joint solve, tried first,
-took 153 s per Table 2 case (21 targets, a 52,000 x 84 Jacobian per step) on 2 cores, against
-a few seconds for the vmapped blocks. Close pairs get one joint solve of their 8 parameters
-(step 5). Where windows overlap strongly the blocks' covariances leave out the targets'
-cross-correlation.
-
-Without a window (reference and magnitude maps) the leakage tone's range side lobe at a faint
-target's bins is a tenth or more of its echo, and the IF adds the two coherently: over the
-beam's peak, where the arm's path barely turns the echo's phase, their cross term is a bump or a
-dip whose sign the sweep's drawn phase sets. Added in power, the model had fitted IF-simulated
-0-deg targets 2-4 deg off (``experiments.leakage_phase``). With ``leakage="coherent"`` each
-window's model holds its target's cross term (:func:`rotsim.expected.leakage_cross`) at the
-phase that fits best, profiled rather than freed (:meth:`_Problem.coherent_mean`), so the
-parameters stay four and the posterior samples the same profiled likelihood. The neighbours in
-a window keep the power sum, and so do maps of the map-domain simulator, which adds the leakage
-in power (:func:`leakage_coherent`).
-
-Every solve is boxed: its range within its window's bins, its angle within its window
-widened by a quarter of its span (and within the sweep widened by one beamwidth, the
-posterior's prior), its RCS under 80 dBsm. Levenberg-Marquardt has no bounds, so the box is
-a wall in the residuals (100 per bin, degree or dB beyond it, nothing inside, so it changes
-no inside optimum; the covariance leaves it out). Without it a start could walk out of the map
-and grow without limit: a target beyond the last bin or far outside the sweep, seen through
-the window's range side lobes or the beam's Gaussian tail, is a smooth ramp that soaks up a
-misfit, and its side lobes then drown every other target (Table 2's car at 21 m was lost so).
-
-A fit is reported as poor (``fit_ok`` False in the table) when its result code is not
-``successful``, its window's chi-square per degree of freedom exceeds ``max_chi2_dof``, or its
-solve ended on the box's wall (``bounded``: the misfit pulled it further out, so the number is
-a bound, not an estimate, and its covariance, made of the data's residuals without the wall,
-says how little the map pins it); the numbers are still returned, never silently replaced.
+:func:`fit_map` refines the range, angle and RCS of every detection by weighted least squares
+of the map against the physics model, with optimistix's Levenberg-Marquardt: each target in its
+own window with its neighbours in the model, from multiple starts taken strongest first, with
+the mismatch variance by moments, the pruning of false and duplicate starts, joint solves of
+close pairs, boxed solves, an optional coherent leakage term and an optional empty-site
+background (:func:`site_background`). It returns a :class:`FitSolution` with each target's
+result code, chi-square, sandwich covariance scaled by the residuals' correlation area, and
+``fit_ok``. The steps, their reasons and the references are documented in
+:doc:`/estimators/fit`.
 """
 
 from __future__ import annotations
@@ -409,7 +321,7 @@ class _Problem(eqx.Module):
         The phase is the sweep's draw, so it is profiled, not a parameter: the term is
         ``u . (X, Y)`` with ``u = (cos psi, sin psi)``. With the mean linear in ``u`` the
         misfit is ``const - 2 h.u + u.G.u``, minimised along the circle
-        (:func:`_profile_phase`); its gradient is the implicit one, so LM and the covariance
+        (``_profile_phase``); its gradient is the implicit one, so LM and the covariance
         see the profiled misfit (variable projection). The amplitude is the model's, not
         free: a free one (``|u| <= 1``) soaks up other misfits."""
 
@@ -556,7 +468,7 @@ def make_problem(
     """The misfit's fixed pieces for a map of ``shape`` (angle, range), with the static
     ``background`` when there is one; without, a background of zeros: one pytree structure,
     so a fit with and one without a background share their compiled solvers. ``coherent``:
-    the map's echoes beat with the leakage's side lobe (:func:`leakage_coherent`)."""
+    the map's echoes beat with the leakage's side lobe (``leakage_coherent``)."""
     if background is None:
         zeros = np.zeros(shape, np.float32)
         background = Background(zeros, zeros, zeros)
@@ -589,8 +501,8 @@ def _local_fits(
     chi-square, result 0 and no steps. Returns numpy arrays of shape (len(idx), S, ...).
 
     Each pair's window, data, weights and its neighbours' rows of ``theta`` (padded with
-    dead targets to :data:`NEIGHBOURS`) are gathered here, and the pairs padded to
-    :data:`PAIR_SLOTS`: one compiled solver for every bucket and start count (it had been 7-9
+    dead targets to ``NEIGHBOURS``) are gathered here, and the pairs padded to
+    ``PAIR_SLOTS``: one compiled solver for every bucket and start count (it had been 7-9
     programs of about 15 s each with the leakage cross term, per process)."""
     n, s = starts.shape[:2]
     t = np.repeat(np.asarray(idx), s)
@@ -615,7 +527,7 @@ def _local_fits(
 
 
 def _rows(theta, win_n, take: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The neighbour lists of windows ``take`` padded to :data:`NEIGHBOURS` (the padding
+    """The neighbour lists of windows ``take`` padded to ``NEIGHBOURS`` (the padding
     points at one row without power, after the last target), and the targets' rows
     ``theta`` (targets, 3) gathered by them."""
     nb = np.asarray(win_n)[take]
@@ -793,7 +705,7 @@ def correlation_length(resid: np.ndarray, axis: int) -> float:
 
 def correlation_area(resid: np.ndarray) -> float:
     """Correlation area (pixels, at least 1) of a 2-D residual map: the product of its two
-    axes' :func:`correlation_length`, the number of pixels that make one independent sample.
+    axes' ``correlation_length``, the number of pixels that make one independent sample.
 
     Examples
     --------
@@ -817,7 +729,7 @@ class FitSolution:
     ``range_m`` is the slant range from the antenna and ``angle_deg`` the azimuth from the
     rotor axis, both physical (not the authors' axis labels); ``covariance`` is each target's
     Gauss-Newton covariance of (range, angle, rcs, log floor) in its window; ``result`` and
-    ``steps`` the optimistix result code (names in :data:`RESULT_NAMES`) and step count of each
+    ``steps`` the optimistix result code (names in ``RESULT_NAMES``) and step count of each
     target's final solve; ``mismatch_var`` each window's model-mismatch variance;
     ``corr_area`` each window's residual correlation area in pixels and ``misfit_scale`` how
     much wider the sandwich covariance is than the model's in range and angle
@@ -856,7 +768,7 @@ class FitSolution:
         return [RESULT_NAMES[int(r)] for r in self.result]
 
     def to_frame(self) -> pd.DataFrame:
-        """A row per target with :data:`FIT_COLUMNS`."""
+        """A row per target with ``FIT_COLUMNS``."""
         sd = np.sqrt(np.clip(np.diagonal(self.covariance, axis1=1, axis2=2), 0.0, None))
         return pd.DataFrame(
             {
@@ -959,7 +871,7 @@ def fit_map(
     leakage : {'power', 'coherent'}
         How each target's echo and the leakage tone's side lobe add. ``power`` (default):
         the power sum. ``coherent``: in amplitude, at the phase that fits best
-        (:meth:`_Problem.coherent_mean`), on maps where they beat (:func:`leakage_coherent`);
+        (``_Problem.coherent_mean``), on maps where they beat (``leakage_coherent``);
         it brings IF-simulated 0-deg targets from 2-4 deg off to within 0.5 deg, but moved one
         target among clutter from 1.8 to 3.0 deg off (the test of the background), so it is
         not the default yet.
@@ -1280,7 +1192,7 @@ def _final_fit(problem, data, kept, phys_r, phys_a, half, window, max_steps, tol
     windows' half-widths in frames and bins; ``window``: in m and deg) and each solved once
     more with its neighbours at their values (edge restarts first with the cross term).
     Returns the values (padded, 4), result codes, steps, weights, mismatch, the windows (as
-    :func:`_prepare`) and which rows are real."""
+    ``_prepare``) and which rows are real."""
     (hf, hb), (window_m, window_deg) = half, window
     m = kept.shape[0]
     size = _bucket(m)
@@ -1689,7 +1601,7 @@ def _absorbed(
     not in this one, so the rise is if anything too large and a real second target stays.
     Targets whose tests could touch (neighbours of neighbours) are tested in separate
     batches, the weakest first. ``chi2``: each window's chi-square with and without its
-    target at ``value`` (:func:`_chi2_without`); ``windows``: the windows' frames, bins,
+    target at ``value`` (``_chi2_without``); ``windows``: the windows' frames, bins,
     neighbours, data and weights; ``steps``: the solves' step limit and tolerances. Returns
     the targets to drop."""
     win_f, win_b, win_n, wdata, weight = windows

@@ -1,44 +1,13 @@
 """Azimuth from the rotor arm's synthetic aperture: the profiles' phase focused per target.
 
-The antenna sits ``arm_m`` off the rotor axis (0.05 m), so while the beam crosses a static
-point at azimuth ``theta`` its round-trip path changes by ``-2 arm cos(phi - theta)`` with the
-boresight ``phi``: a phase history ``2 k arm cos(phi - theta)`` of about 6 rad across the
-two-way half-power beam, which a magnitude map throws away. A range bin's phase follows the
-path at the sampled window's middle frequency (``k = 2 pi f_mid / c``, 77.56 GHz here: the
-carrier, the slope times the ADC start and the window's own linear phase; at 77 GHz the beam's
-edges are 0.15 rad off), and :func:`_steering` takes the antenna's exact path at the
-detection's range rather than the far field's ``-arm cos``. Matched to that history (receiver
-``j`` adds its ``j d sin`` of the carrier, ``d`` the receiver spacing) the frames of one range
-bin focus to a response about 2.6 deg wide (half power) instead of the beam's 31 deg, with
-the echo's phase fixed by the geometry instead of free.
-
-That is what makes it worth doing on this rotor: a body's scatterers interfere differently in
-every frame because the arm turns their relative phases (the magnitude map's glint, 2.4 deg SD
-for Table 2's persons and 7 deg for its drones in the fit), and the focus models exactly that
-turn. What is left is the classic glint of scatterers closer than the focus's resolution.
-
-The estimator: for each detection, the complex profiles (:func:`rotsim.dataset.profiles`, the
-static part removed: the background's profiles when given, and each bin's mean over the
-sweep) of its range bin and the two beside it are correlated with the steering vector on a
-grid of azimuths about the detection's (``+- half_width_deg``, default the two-way power beam's
-standard deviation, 13.3 deg: the farthest the beam lets glint move a fit), each
-(receiver, bin) with its own complex amplitude (no receiver phase calibration needed),
-and the peak is refined by a parabola. The statistic is the likelihood of one point in white
-complex Gaussian noise with its amplitudes profiled out: ``sum_jb |s_j^H z_jb|^2 / |s_j|^2``.
-Its SD is the Cramer-Rao bound at the estimate (the Fisher information of the azimuth with the
-amplitudes free, the noise variance from the residuals over the beam's frames).
-
-A peak on the window's edge is followed once, a further half-width that way (the fit can be
-more than a beam SD off a glinting body: two of Table 2's drones were 15 and 17 deg off).
-``focus_ok`` is False where the peak still lies on the window's edge (the focus found no
-maximum inside it) or its deflection ``sum |a|^2 |s|^2 / sigma^2`` is under 25 (the fit's rule for a
-target's keep). What it needs and cannot check (say so when you use it on a capture): the
-target static to a fraction of a wavelength (3.9 mm) over the beam's dwell (31 deg at the
-rotor's 5.6 deg/s: 5.5 s). A steady radial speed ``v`` moves the focus by ``v / (arm omega)``
-rad, 11.7 deg for 1 mm/s on this rotor, without blurring it, as a moving target's image moves
-in a SAR; a swaying person or a hovering drone blurs it. The rotor's angle per frame and the arm
-must be known to a fraction of that too (the arm to a few mm: the phase's curvature scales
-with it, which widens the response but does not move its peak).
+The antenna sits off the rotor axis, so a static point's round-trip path, and its phase, change
+as the beam crosses it. :func:`focus_detections` matches each detection's complex profiles
+(:func:`rotsim.dataset.profiles`) to that phase history on a grid of azimuths about the fit's,
+with each receiver's and bin's amplitude free, refines the peak, and gives its Cramer-Rao SD
+and a ``focus_ok`` verdict. It models the arm's turn of a body's scatterers' phases, which makes
+the magnitude map's glint, and needs targets still to a fraction of a wavelength over the beam's
+dwell. The phase history, the statistic, the assumptions and the references are documented in
+:doc:`/estimators/focus`.
 """
 
 from __future__ import annotations
@@ -77,7 +46,7 @@ def _steering(
     antenna on the arm to a point at ``range_m`` and each azimuth, at the radar's height
     (exact, not the far field's ``-arm cos``: the arm's square over the range is 0.1-0.2 rad
     at 5-7 m), and the receivers' ``j d sin``. ``demean``: less its mean over the frames, as
-    the profiles are. A NaN frame angle is a lost frame (:func:`_frame_angles`): 0 there,
+    the profiles are. A NaN frame angle is a lost frame (``_frame_angles``): 0 there,
     and left out of the mean."""
     cfg = radar.config
     keep = np.isfinite(frame_rad)
@@ -190,7 +159,7 @@ def focus_detections(
     Returns
     -------
     pandas.DataFrame
-        :data:`FOCUS_COLUMNS`, a row per detection in order: the focused azimuth (deg), its
+        ``FOCUS_COLUMNS``, a row per detection in order: the focused azimuth (deg), its
         Cramer-Rao SD (deg), the deflection, the share of the beam's frames' power the focus
         holds (``coherence``, 1 for a point without noise) and ``focus_ok``.
 
@@ -281,7 +250,7 @@ def _finite(z: np.ndarray, name: str) -> np.ndarray:
 
 def _frame_angles(ds: xr.Dataset, background: xr.Dataset | None = None) -> np.ndarray:
     """Each frame's boresight (rad), NaN where the map's or the background's frame was lost
-    whole: :func:`_steering` leaves such frames out, as :func:`_moving` zeroes them."""
+    whole: ``_steering`` leaves such frames out, as ``_moving`` zeroes them."""
     lost = _lost_frames(ds)
     if background is not None:
         lost = lost | _lost_frames(background)

@@ -1,28 +1,12 @@
 """Fit and posterior on maps whose processing the physics model does not know (figure images,
 other radars' scans): a local blob model per detection, with a free floor, amplitude and width.
 
-A rendered MATLAB figure (:func:`rotsim.io.figure.read_figure`) or a Navtech scan
-(:mod:`rotsim.io.navtech`) is in dB on the image's own axes, after processing the expected map
-(:mod:`rotsim.expected`) cannot reproduce (the figure's near-range strips, the sensor's own
-log scale). What is still known is the antenna: the beam's azimuth pattern. About each detection
-the map, in dB, is modelled in a window as
-
-    value(r, theta) = 10 log10(F + A g_theta(theta - theta0)^2 g_r(r - r0)^2)
-
-with ``g`` Gaussian amplitude patterns of full width at half maximum ``w_theta`` (the beam's
-one-way power HPBW: the received magnitude follows the one-way power gain, as in
-:mod:`rotsim.beam`; or free) and ``w_r`` (the image's own range response: free). ``F`` (floor)
-and ``A`` (amplitude) are free per window, which also absorbs any dB offset of the image; the dB
-scale is the colour bar's. Neighbours inside a window are not modelled: windows are kept small
-enough that they rarely hold two targets, and the residual scatter sets the noise.
-
-:func:`fit_local` solves every window with optimistix's Levenberg-Marquardt (from the detection,
-then once more with the residual SD measured), and reports range, angle, their Gauss-Newton SDs
-(scaled by the residual SD and by the residuals' correlation area: an image's pixels are not
-independent samples, and counting them as such made 90% intervals of 0.3 deg that missed the
-real figure's persons by 1-3 deg), the result code and chi-square. :func:`sample_local` runs
-emcee on the same Gaussian likelihood with uniform priors (range within the window, angle within the
-map's angle span widened by one beamwidth) and reports highest-density intervals.
+About each detection the map, in dB, is modelled in a window as a floor plus a Gaussian blob
+whose azimuth width is the beam's (or free) and whose range width is free. :func:`fit_local`
+solves every window with optimistix's Levenberg-Marquardt and reports Gauss-Newton SDs scaled
+by the residuals' correlation area; :func:`sample_local` runs emcee on the same likelihood and
+reports highest-density intervals. The model and the references are documented in
+:doc:`/estimators/local_fit`.
 """
 
 from __future__ import annotations

@@ -1,36 +1,12 @@
 """Matched-filter detection: the detector for targets too weak for any single pixel.
 
-A person at 15-20 m on the Table 2 maps stands about one noise SD over the floor at its
-brightest pixel, so CFAR, which thresholds pixels, cannot see it. Its response is a beamwidth
-of frames long (the beam's two-way gain as the rotor turns) and a bin or two deep, though,
-and summed with the response's own weights those pixels give a statistic with the target's
-full signal-to-noise ratio: the matched filter, the optimal linear detector of a known shape
-in white Gaussian noise.
-
-The statistic. ``r = x - x0`` is the map less its floor (the empty-site map when a background
-is given, otherwise each range bin's mean over angle) and ``s_b`` each bin's noise SD (the
-MAD of ``r`` over angle). At low SNR a map's mean grows linearly with the signal power in every
-mode, so the template ``h`` is the model's power response of a point target
-(:func:`rotsim.expected.signal_power`: the beam's two-way gain in angle, the window's tone
-response in range), one for each of ``offsets`` sub-bin range offsets. At every pixel
-
-    z(f, b) = sum h(i, j) r(f+i, b+j) / s^2 / sqrt(sum h(i, j)^2 / s^2 - m(f, b)),
-
-over the pixels inside the map (an edge target is seen through part of its beam, and its
-statistic counts only those); ``m`` is the variance that subtracting the bins' means takes out
-of the sum (0 with a background). With independent Gaussian noise z is standard normal; each
-offset's z is divided by its own robust SD over the map, so noise correlated between pixels
-keeps the threshold's meaning. Squared, z is the drop in chi-square that a target of the best
-amplitude gives at low SNR, the quantity the fit tests (:func:`estimators.fit.fit_map`'s
-``min_delta_chi2`` of 25 is ``z = 5``), so the matched filter finds what the fit can keep.
-What the floor's estimate costs: an empty-site map of its own noise doubles the variance
-(z falls by sqrt(2)); each bin's mean removes the template's share ``c`` of it (z falls by
-``sqrt(1 - c)``, c about 0.26 on an 800-frame, 180-degree sweep).
-
-Peaks are the local maxima of the best offset's z, taken strongest first; a weaker one stays
-only if its z less what the stronger ones already explain there (each one's z times the
-template's normalised autocorrelation at the offset between them, which holds a bright
-target's range side lobes) still reaches the threshold.
+:func:`detect_matched` correlates the map less its floor (an empty-site map, or each range bin's
+mean over angle) with the model's own point response (the beam's two-way gain in angle, the
+window's tone response in range, at sub-bin range offsets), whitened per range bin, so that a
+target a beamwidth long is detected with its full signal-to-noise ratio; peaks are taken
+strongest first, a weaker one kept only above what the stronger ones explain there. The
+statistic, its null distribution, what the floor's estimate costs and the references are
+documented in :doc:`/estimators/matched`.
 """
 
 from __future__ import annotations

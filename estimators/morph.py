@@ -1,130 +1,14 @@
 """The paper's morphological estimator (Gupta et al., Electronics 2021, Section 4), step by step.
 
-The authors read targets off rendered range-angle heat maps (MATLAB figures, parula colour map) with
-a short image-processing chain. Each step is a plain function here, usable and testable alone:
-
-1. :func:`crop_plot` - Otsu's threshold separates the figure's white background from the plot and
-   the largest region is the plot box (:func:`rotsim.io.figure.find_plot_box`); the frame line is
-   painted over with the nearest inner line, so the crop keeps the box's geometry exactly.
-2. :func:`channel_masks` - per colour channel: Gaussian blur (:func:`binarize`), Otsu threshold,
-   inversion when the foreground is the majority (:func:`invert_if_majority`), closing with an
-   elliptical structuring element (:func:`close_mask`), removal of regions under a minimum area
-   (:func:`remove_small`) and of long horizontal lines (:func:`remove_horizontal_lines`).
-3. :func:`combine` - the best two of the three channels (:func:`best_pair`), intersected.
-4. :func:`vote` - regions present in at least three of the four receivers' images.
-5. :func:`select_count` - optionally, the ``known_count`` strongest regions.
-6. :func:`centroids` - centroids from image moments, mapped to (range, angle).
-
-The entry points :func:`detect_image` (figure images, as the paper) and :func:`detect_map` (numeric
-map Datasets of any size) chain these steps and return a :class:`pandas.DataFrame` with one row per
-detection and the columns ``range_m``, ``angle_deg``, ``area_px``, ``receivers``.
-
-Pixel sizes and the assumed figure
-----------------------------------
-The paper gives its sizes in pixels (a 10x10 elliptical structuring element, a 150 px*px minimum
-area, a width bound of 46 for horizontal lines) but not the size of the images they refer to. We
-assume the authors' MATLAB default figure, 560 x 420 px, whose default axes (``Position`` =
-[0.13 0.11 0.775 0.815]) make a plot box of about **434 x 343 px** (columns x rows), spanning a
-range axis of **0-27 m** (138 range bins) and an angle axis of **0-180 deg** (800 frames). That is
-
-- ``PAPER_PX_PER_M`` = 434 / 27 = 16.07 px per metre (range, horizontal),
-- ``PAPER_PX_PER_DEG`` = 343 / 180 = 1.906 px per degree (angle, vertical),
-
-and the paper's pixel sizes are, physically (these are the defaults, :class:`MorphParams`):
-
-==========================  ===================  ===================================
-step                        paper (px)           physical default
-==========================  ===================  ===================================
-Gaussian blur sigma         1.1 (assumed)        0.0684 m x 0.577 deg
-closing ellipse             10 x 10              0.622 m x 5.25 deg (full axes)
-minimum region area         150 px^2             4.90 m*deg
-horizontal-line width bound 46                   2.86 m of range
-==========================  ===================  ===================================
-
-Every entry point converts the physical sizes into pixels at the scale of the image at hand
-(columns per metre and rows per degree of the plot box), so a figure rendered at another size, or
-a numeric map of any size, is processed as the paper's figure would be. A figure at exactly the
-assumed scale gets exactly the paper's pixel values. Pixel values can also be forced (``*_px``
-keywords). If the authors' figures carried a colour bar (as their published ones do), the bar
-narrows the axes and the true scale is smaller than assumed (:func:`rotsim.render.render_figure`'s
-560 x 420 figure with its bar has a 348 x 325 px box); the paper does not say.
-
-Readings of what the paper leaves ambiguous
--------------------------------------------
-- **Blur.** No kernel or sigma is given. The chain reads like OpenCV code (BGR channels, contours,
-  moments); ``cv2.GaussianBlur(img, (5, 5), 0)`` is the common call, whose sigma is
-  ``0.3 * ((5 - 1) * 0.5 - 1) + 0.8 = 1.1`` px. We use a true Gaussian (the paper's Eq. 14,
-  :func:`skimage.filters.gaussian`, truncated at 4 sigma) of that sigma at the assumed scale.
-- **Channels to grey.** Each colour channel of the RGB image is already a grey image; it is used
-  as is (values 0..1). The order of the channels (the paper's BGR) only matters for ties.
-- **Otsu.** A pixel is white when its blurred value is *above* Otsu's threshold (OpenCV's
-  ``THRESH_BINARY``). A constant channel gives an all-black mask.
-- **Inversion.** "Inversion based on the number of white and black pixels": when white pixels
-  outnumber black ones the mask is inverted, so the foreground is always the minority. On parula
-  over a low (dark blue) background, targets (yellow) are bright in the red and green channels
-  and dark in the blue one; the rule turns all three into white-on-black target masks.
-- **Closing.** With an elliptical structuring element 10 x 10 px (:func:`ellipse_footprint`: the
-  pixels whose centres lie inside the ellipse inscribed in a 10 x 10 box; even sizes are allowed)
-  and pixels outside the image ignored (OpenCV's default border for morphology).
-- **Minimum area.** "Areas smaller than 150 px*px": connected regions (8-connectivity, as OpenCV's
-  contours) of *fewer than* 150 pixels are removed. The area is the pixel count, not OpenCV's
-  ``contourArea`` of the outline polygon (which is smaller by about half the perimeter).
-- **Long horizontal lines with a width bound of 46.** Read as: a connected region is a horizontal
-  line, and is removed, when its bounding box is *wider than 46 px* (its extent along the range
-  axis, i.e. 2.86 m) *and wider than it is tall* on the assumed figure (``line_aspect`` = 1: its
-  range extent in paper pixels exceeds its angle extent in paper pixels). A point target seen by a
-  rotating radar is a *vertical* blob (the beam's ~45 deg width is ~85 px tall, its range extent a
-  few range cells), so a region wider than tall and wider than 2.86 m is interference or clutter,
-  not a target. The paper removes these lines "finally"; we remove them in each channel mask (as
-  the task asks) and again after the intersection (the paper's order); both are harmless for
-  masks that contain no lines.
-- **Best two of three channels.** Not defined in the paper. Default (``rule="contrast"``,
-  :func:`best_pair`): the two channels whose foreground is brightest relative to their
-  background in the plot's luminance, ``mean(grey[mask]) - mean(grey[~mask])``. Targets are the
-  strong returns and parula's lightness grows with the value, so the useful channels are those
-  whose (inverted-if-majority) Otsu split holds the *high* values; a channel whose split isolates
-  low values (a blanked near-range strip, a dark background patch) scores negative. The other
-  plausible reading, ``rule="agreement"`` (the two masks with the largest Jaccard index), is
-  available but fails on the real AWR1843 figure: there the green and blue channels both
-  segment the blanked near-range strip, agree best, and their intersection is that strip alone.
-  Ties go to the first channels in the order given; empty or full masks score lowest.
-- **Vote over receivers.** "Contours with a common area in at least three of the four images":
-  regions of different receivers that overlap (share at least one pixel) are linked, linked
-  regions form a group, and a group is kept when its regions come from at least ``min_receivers``
-  distinct receivers. The kept detection is the *union* of the group's regions (the kept contours
-  drawn into one final image); ``receivers`` reports the number of receivers. With fewer images
-  than three (e.g. one figure) the entry points default to ``min_receivers`` = the number of
-  images.
-- **Best contours by the number of objects.** The paper uses the true number of objects. Off by
-  default; with ``known_count`` = k the k regions with the most receivers, then the largest area,
-  are kept (:func:`select_count`).
-- **Centroid.** The paper mixes "constant density" with "intensity as mass" and a "bounding
-  rectangle"; its formulas are the moments m10/m00, m01/m00 of the contour. We use the region's
-  binary moments (uniform density, :func:`skimage.measure.regionprops`); ``weights`` gives the
-  intensity-weighted variant. The centroid pixel is mapped to physical units with pixel centres:
-  column ``c`` (0-based) of a box of ``n`` columns spanning ``(left, right)`` is at
-  ``left + (c + 0.5) / n * (right - left)``; rows likewise from ``(top, bottom)``.
-- **Numeric maps** (:func:`detect_map`). Each receiver's map is converted to dB (20 log10 for
-  magnitude, 10 log10 for power, unless ``attrs['db']`` is set; -inf and NaN become the finite
-  minimum), coloured with parula (256 colours, limits = the finite data range, as ``imagesc``) at
-  the map's own resolution - one pixel per cell, angle rows in the map's order, range columns -
-  and sent through the same colour pipeline, with the physical sizes converted at one pixel per
-  cell (pixels are then anisotropic: the structuring element and the blur become ellipses in
-  cells).
-
-Limitations (of the method, kept as the paper has it): there is no detection threshold. Otsu's
-threshold always splits an image in two, so every image yields a foreground. On white noise the
-split is one image-wide labyrinth that the closing merges and the horizontal-line rule then
-removes (800 x 138 noise-only maps tried with :func:`detect_map` gave none), but structured
-clutter (ground returns, leakage, interference) can give false detections; only a constant map,
-or one without finite values, is guaranteed to give none. The contrast rule for the channels
-favours the tightest bright masks, so faint or small targets can fall under the minimum area in
-one of the two intersected channels and be lost.
-
-Measured on the real AWR1843 figure (case a, defaults, no ``known_count``): the four visible
-persons at (7 m, 30 deg), (9 m, 60 deg), (11 m, 90 deg), (13 m, 120 deg) are found within
-0.36 m and 3.3 deg; one extra detection lies at (5.5 m, 3.6 deg), at the edge of the blanked near
-range.
+Each step of the authors' image-processing chain (plot crop, per-channel blur, Otsu threshold,
+inversion, closing, small-region and horizontal-line removal, the best two channels, the vote
+over receivers, centroids) is a plain function here, usable and testable alone;
+:func:`detect_image` (figure images, as the paper) and :func:`detect_map` (numeric map Datasets
+of any size) chain them and return one row per detection with the columns ``range_m``,
+``angle_deg``, ``area_px`` and ``receivers``. The paper's pixel sizes are converted to physical
+sizes for an assumed MATLAB figure (:class:`MorphParams`). The method, the assumed figure, the
+reading of every step the paper leaves ambiguous, the limits and the references are documented
+in :doc:`/estimators/morph`.
 """
 
 from __future__ import annotations

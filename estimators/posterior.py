@@ -2,36 +2,12 @@
 
 :func:`sample_posterior` starts from a :class:`estimators.fit.FitSolution` and samples each
 target's range, angle, RCS and window floor with emcee's affine-invariant ensemble sampler on a
-jitted, vectorised log-posterior (``vectorize=True``: one call evaluates every walker).
-
-- Likelihood: the fit's weighted residuals (the model's own variance plus the window's mismatch
-  variance, held at the fit) over the target's window, Gaussian, tempered by the window's
-  residual correlation area (``FitSolution.corr_area``: correlated pixels are not independent
-  samples; the fit's covariance carries the same factor, and its sandwich, which the
-  posterior does not: see :func:`sample_posterior`'s comment).
-- Groups: a target is sampled in its own window with its neighbours held at the fit; targets
-  whose windows overlap *and* whose parameters are correlated are sampled jointly over the
-  union of their windows (pixels in two windows counted once). Correlated: the pair's
-  Gauss-Newton covariance (the pair's block of the Fisher information of the union of all
-  windows, other targets held) has a correlation of at least :data:`COUPLING_RHO` between a
-  range or angle of one and a range, angle or RCS of the other. Holding a neighbour with
-  correlation rho narrows a target's conditional SD by ``1 - sqrt(1 - rho^2)``, 2% at 0.2;
-  overlap alone chained a Table 2 case's 10 targets spread over 200 degrees into one group of
-  40 parameters (tau 237 steps, 270 s of sampling against a few seconds per target).
-- Priors, uniform: range over the window; angle over the sweep widened by one beamwidth on each
-  side (a target just outside the swept field of view is still seen through the beam); RCS over
-  [-80, 80] dBsm; log floor over [-10, 10].
-- Intervals: highest-density intervals (the shortest interval holding 68% or 90% of the
-  samples): an equal-tailed interval can never contain a truth that sits on a prior boundary,
-  as the 0- and 180-degree targets do.
-- Diagnostics: integrated autocorrelation time (emcee's estimator), acceptance fraction and
-  effective sample size; :class:`ChainTooShortWarning` when the chain is shorter than 50
-  autocorrelation times, where those estimates are not reliable, and ``chain_ok`` False on
-  every target of that group, so the verdict stays with the row (a warning does not reach a
-  table).
-
-Random draws: the walkers' start and emcee's own generator are seeded from
-``fold_in(key, group)``, so a target's samples do not depend on which others are sampled.
+jitted, vectorised log-posterior: the fit's likelihood tempered by the window's residual
+correlation area, uniform priors, correlated neighbours sampled jointly, Laplace independence
+proposals mixed with differential-evolution moves, and 68% and 90% highest-density intervals
+with the chains' diagnostics (:class:`ChainTooShortWarning`, ``chain_ok``). Random draws are
+seeded from ``fold_in(key, group)``. The likelihood, the groups, the moves, the priors and the
+references are documented in :doc:`/estimators/posterior`.
 """
 
 from __future__ import annotations
@@ -168,7 +144,7 @@ def autocorr_time(chain: np.ndarray) -> np.ndarray:
 
 def _refit(chain: np.ndarray, laplace: tuple[np.ndarray, np.ndarray]):
     """The independence proposal re-fitted to a burn-in ``chain`` (steps, walkers, ndim):
-    its mean and covariance times :data:`LAPLACE_INFLATE` squared; ``laplace`` where that
+    its mean and covariance times ``LAPLACE_INFLATE`` squared; ``laplace`` where that
     covariance is not positive definite (a parameter no walker moved)."""
     x = chain.reshape(-1, chain.shape[-1])
     cov = np.atleast_2d(np.cov(x.T)) * LAPLACE_INFLATE**2
@@ -198,10 +174,10 @@ def run_emcee(
     (after ``burn``) is 50 autocorrelation times long, and at ``steps`` at the latest (the
     stopping steps depend only on the chain, so a seed still gives the same samples). Warns
     :class:`ChainTooShortWarning` when the kept chain is under 50 autocorrelation times.
-    ``laplace = (mean, cov)`` adds :func:`laplace_move` proposals (weight
-    :data:`LAPLACE_WEIGHT`) to the differential-evolution moves. With ``adapt`` (and
+    ``laplace = (mean, cov)`` adds ``laplace_move`` proposals (weight
+    ``LAPLACE_WEIGHT``) to the differential-evolution moves. With ``adapt`` (and
     ``burn > 0``) those proposals are re-fitted to the second half of the burn-in: its mean
-    and covariance (times :data:`LAPLACE_INFLATE` squared) for the rest of the run, which
+    and covariance (times ``LAPLACE_INFLATE`` squared) for the rest of the run, which
     is a fixed proposal, so the kept chain stays exact. A fit's Gauss-Newton covariance can
     be several times too narrow in one direction (a banana, a weak target): on Table 3's cases
     a and dd the autocorrelation times of such groups fell from 12-58 to 5-15 steps.
@@ -422,7 +398,7 @@ def _coupled(fisher: np.ndarray, i: int, j: int, n: int) -> float:
 
 def _groups(win: fitmod.Windows, fisher: np.ndarray | None = None) -> list[list[int]]:
     """Targets whose windows overlap (and, given ``fisher``, whose parameters are correlated
-    by at least :data:`COUPLING_RHO`), transitively: connected components."""
+    by at least ``COUPLING_RHO``), transitively: connected components."""
     n = win.frames.shape[0]
     parent = list(range(n))
 
@@ -490,7 +466,7 @@ def sample_posterior(
     Returns
     -------
     PosteriorSolution
-        ``table`` has :data:`POSTERIOR_COLUMNS`; ``lo``/``hi`` are 90% HDIs, ``lo68``/``hi68``
+        ``table`` has ``POSTERIOR_COLUMNS``; ``lo``/``hi`` are 90% HDIs, ``lo68``/``hi68``
         68% HDIs; ``range_sd``/``angle_sd`` posterior SDs; ``chain_ok`` False where the
         target's chain stopped at ``steps`` under 50 autocorrelation times (its intervals,
         tau and ESS are rough; NaN for a target not sampled).

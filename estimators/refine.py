@@ -1,37 +1,12 @@
 """Detections refined by the fit or the posterior, in the detectors' table form.
 
-:func:`detect_refined` is what ``rotsim estimate --method fit|posterior`` and ``rotsim table3
---method fit|posterior`` run: the union of the morphological and CFAR detections refined by
-:func:`estimators.fit.fit_map`, and for ``posterior`` sampled by
-:func:`estimators.posterior.sample_posterior`. ``range_m`` is the slant range from the antenna
-and ``angle_deg`` the azimuth, physical (what ``true_measurable_*`` holds), not the authors'
-axis labels. ``range_lo``/``range_hi`` and ``angle_lo``/``angle_hi`` are 90% intervals: the
-Gauss-Newton +-1.645 SD for ``fit``, highest-density intervals for ``posterior``. Given a
-prior on the bodies' size (``glint=rotsim.glint.Spread(...)``), they also hold the glint: the
-noise's interval convolved with the azimuth and range glint of such a body at the fitted range
-(:mod:`rotsim.glint`; in azimuth with the beam's bound on large shifts and, for a body of
-the prior's depth, the fill of its fades by its scatterers' partly resolved range responses,
-for maps of an unwindowed or Hann range FFT), whose scales are
-``angle_glint_deg`` and ``range_glint_m`` (0 without a prior). A posterior's 90% interval
-is taken as a Gaussian's for that (its half-width over 1.645 as the SD), about its middle.
-``bounded`` marks a fit whose solve ended on its box's wall (:func:`estimators.fit.fit_map`):
-a bound, not an estimate, and ``fit_ok`` is False. A posterior's ``chain_ok`` is False where
-its chain stopped under 50 autocorrelation times (:func:`estimators.posterior.run_emcee`):
-its intervals are rough.
-
-``focus`` is the fit with each azimuth then focused on the map's complex profiles by the rotor
-arm's synthetic aperture (:mod:`estimators.focus`; the map must carry ``profile``). Where the
-focus is good (``focus_ok``) it replaces the fit's azimuth, SD and interval (with a glint prior,
-the classic glint of the body's lateral spread over its range, since the focus models the arm's
-phase turn); elsewhere the fit's stay. ``angle_fit_deg`` keeps the fit's azimuth, and
-``focus_deflection`` the focus's deflection.
-
-``coherent`` is the focus plus the objects the profiles' phase detects that no detection of the
-magnitude map explains (:func:`estimators.coherent.detect_coherent`, CLEAN on the focused
-statistic at a false alarm probability per map): their range and azimuth from the phase, their
-SDs the Cramer-Rao bounds, their intervals with the same glint prior as the focus's, their RCS
-from the radar equation; nothing of the fit (``chi2_dof`` NaN, ``result`` -1, ``fit_ok``
-False). ``detected_by`` says which: ``map`` or ``phase``.
+:func:`detect_refined` is what ``rotsim estimate`` and ``rotsim table3`` run for the methods
+``fit``, ``posterior``, ``focus`` and ``coherent``: the union of the detectors' detections
+refined by :func:`estimators.fit.fit_map`, then sampled by
+:func:`estimators.posterior.sample_posterior`, focused by :mod:`estimators.focus` or completed
+by :func:`estimators.coherent.detect_coherent`, with physical slant range and azimuth, 90%
+intervals (with the glint of a body-size prior, :mod:`rotsim.glint`) and the verdict columns.
+The columns are documented in :doc:`/estimators/index`.
 """
 
 from __future__ import annotations
@@ -85,7 +60,7 @@ def detect_refined(
     leakage: str = "power",
     coherent_options: dict | None = None,
 ) -> pd.DataFrame:
-    """Refine the detections of a map with ``method`` (:data:`METHODS`; module docstring).
+    """Refine the detections of a map with ``method`` (``METHODS``; module docstring).
 
     ``corner``/``corner_path``: with the posterior, write the corner plot of detection
     ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
@@ -95,7 +70,7 @@ def detect_refined(
     ``coherent_options``: for ``coherent``, :func:`estimators.coherent.detect_coherent`'s
     options (``pfa``, ``merge_m``, ...).
 
-    Returns a table with :data:`REFINED_COLUMNS` (posterior runs add ``tau``, ``acceptance``,
+    Returns a table with ``REFINED_COLUMNS`` (posterior runs add ``tau``, ``acceptance``,
     ``ess`` and ``chain_ok``; focus runs ``angle_fit_deg``, ``focus_deflection`` and
     ``focus_ok``; coherent runs those and ``detected_by``); a map without targets gives an
     empty table.

@@ -4,7 +4,7 @@ Run as ``python -m experiments.beam_fit``. It reads ``awr1843-rotating/case_a_he
 the folder named by the environment variable ``ROTSIM_DATA`` (default ``<repo>/../shared/data``;
 the image is not redistributed with rotsim), recovers the numeric dB map with
 :func:`rotsim.io.figure.read_figure`, calibrates the axes and the colour bar from the figure's
-own tick marks, and fits, across the angular profiles of each person's range cells,
+own tick marks, and fits, across the angular profiles of each person's range cells::
 
     |m(theta)|^2 = F^2 + A^2 G(theta - theta0)^2,   y = 10 log10 |m|^2  (dB),
 

@@ -20,7 +20,7 @@ key per seed (so the same phases, heading and noise):
 
 Each seed draws the body's heading uniformly over 360 deg (``fold_in(key, HEADING_TAG)``) and
 the phases from the key as the IF simulator does; key ``fold_in(fold_in(fold_in(key(0), body),
-range in mm), seed)`` with ``body`` the index in :data:`BODIES`, so a cell's draws do not
+range in mm), seed)`` with ``body`` the index in ``BODIES``, so a cell's draws do not
 depend on which other cells run. The fit (:func:`estimators.refine.detect_refined`, method
 ``fit``) runs on every map; the truth is the measurable range and azimuth
 (:func:`rotsim.echoes.measurable`, what table3 scores against). Writes ``glint.csv`` (a row per

@@ -6,11 +6,11 @@ the body is partly resolved in range.
                                       [--depth-out rotsim/data/glint_depth_table.json]
 
 Flat table: for each arm phase rate ``rho`` (:func:`rotsim.glint.shift_quantiles`, geometric
-grid from 0.02 to 4) the :data:`rotsim.glint.LEVELS` quantiles of ``|shift| / (2 rho w)`` over
+grid from 0.02 to 4) the ``rotsim.glint.LEVELS`` quantiles of ``|shift| / (2 rho w)`` over
 ``--draws`` Monte Carlo bodies, with keys ``fold_in(fold_in(key(0), TABLE_TAG), row)``, then
 ``fold_in(., draw)`` per body. Depth table: the same for bodies of each RMS depth of
-:data:`rotsim.glint.DEPTHS` (range bins) and each window of :data:`rotsim.glint.DEPTH_WINDOWS`,
-:data:`rotsim.glint.DEPTH_LEVELS` quantiles a row, keys from :func:`depth_row_key`.
+``rotsim.glint.DEPTHS`` (range bins) and each window of ``rotsim.glint.DEPTH_WINDOWS``,
+``rotsim.glint.DEPTH_LEVELS`` quantiles a row, keys from :func:`depth_row_key`.
 :func:`rotsim.glint.interval_halfwidth` reads both (with ``beam_sigma``; ``depth``); the test
 suite recomputes one row of each and compares it. Each is written atomically (temporary file,
 then rename). The depth table takes about 23 minutes on 2 cores.
@@ -42,7 +42,7 @@ def row_key(row: int) -> jax.Array:
 
 def depth_row_key(window: int, depth: int, row: int) -> jax.Array:
     """The key of the depth table's row ``row`` (rho) at depth ``depth`` and window ``window``
-    (indices into :data:`RHO`, :data:`rotsim.glint.DEPTHS`, :data:`rotsim.glint.DEPTH_WINDOWS`)."""
+    (indices into ``RHO``, ``rotsim.glint.DEPTHS``, ``rotsim.glint.DEPTH_WINDOWS``)."""
     block = window * len(glint.DEPTHS) + depth
     key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), DEPTH_TAG), block)
     return jax.random.fold_in(key, row)
@@ -71,7 +71,7 @@ def build(draws: int) -> dict:
 
 
 def depth_row(window: int, depth: int, row: int, draws: int) -> np.ndarray:
-    """One row of the depth table, as :func:`build_depth` computes it."""
+    """One row of the depth table, as ``build_depth`` computes it."""
     return glint.shift_quantiles(
         float(RHO[row]),
         depth_row_key(window, depth, row),

@@ -293,7 +293,7 @@ def gospa(
 ) -> dict[str, float]:
     """The GOSPA metric between the true and the estimated sets of positions.
 
-    With m = min(|X|, |Y|) and n = max(|X|, |Y|),
+    With ``m = min(|X|, |Y|)`` and ``n = max(|X|, |Y|)``,
     ``GOSPA = (min over assignments of sum min(d, c)**p + c**p / alpha * (n - m)) ** (1/p)``
     on the normalised distance ``d`` of :func:`normalised_distance` (``scale`` metres and
     degrees per unit). For ``alpha = 2`` it is

@@ -2,7 +2,7 @@
 
     python -m experiments.realism [--frames 800] [--seed 0] [--out docs]
 
-The real figure (``$ROTSIM_DATA/awr1843-rotating/case_a_heatm.jpg``) shows the mean |FFT| over
+The real figure (``$ROTSIM_DATA/awr1843-rotating/case_a_heatm.jpg``) shows the mean ``|FFT|`` over
 chirps in dB without the authors' per-chirp normalisation, near-range bins blanked. This script
 simulates persons at (5 m, 0 deg), (7, 30), (9, 60), (11, 90), (13, 120) with the default radar
 (beam and floor frozen from that figure), makes the ``magnitude`` map, renders it as a MATLAB

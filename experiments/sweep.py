@@ -3,62 +3,12 @@ beam and the SNR, run on a laptop or, unchanged, on a Dask cluster.
 
     rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
 
-The grid (TOML; every value a number, a list, or a range ``{start, stop, num}`` / ``{start,
-stop, step}``, both ends included; lists and ranges are the grid's axes)::
-
-    [sweep]
-    seeds = 8                       # seeds 0..7, or a list of seeds
-    estimators = ["morph", "fit"]   # of morph, cfar, fit, posterior
-    mode = "reference"              # the map's mode
-
-    [config]                        # RadarConfig fields, and rotor_deg_per_s (sets the frame
-    frames = [200, 400, 800]        #   period from the FoV and the frames)
-    fov_deg = [90.0, 180.0]
-
-    [radar]
-    hpbw_az_deg = [8.0, 16.0]       # a Gaussian beam's HPBW (default: the fitted beam)
-    clutter = false                 # the IF simulator's ground clutter (--exact only)
-    speckle = false                 # scatterers add in amplitude, with the IF simulator's
-                                    #   phases: bodies glint (map domain; --exact always does)
-
-    [[targets]]                     # point (or extended) targets: slant range, azimuth, RCS
-    range_m = 9.1
-    angle_deg = 30.0
-    rcs_dbsm = {start = -20.0, stop = 10.0, step = 5.0}
-
-    # or, instead of [[targets]], scenes: Table 2 cases or scene TOML files
-    # [scene]
-    # scenes = ["table2:a", "street.toml"]
-
-Each *point* (one combination of the axes and one seed) simulates a map, by default in the map
-domain (:func:`rotsim.mapsim.simulate_map`, the chirps' exact statistics), with ``--exact`` by
-the IF simulator; runs every estimator; matches its detections to the truth (the targets'
-slant range and azimuth as the map measures them) and writes one Parquet file,
-``DIR/points/<key>.parquet``, with a row per estimator and target. When every point is done (or
-the run is interrupted) the points are gathered into ``DIR/results.parquet`` (and
-``results.csv``) and summarised over seeds and targets in ``DIR/summary.parquet`` (and
-``summary.csv``): detection rate, false alarms, bias, SD, RMSE and Bland-Altman ratio (eq. 23)
-of range and angle, the share of good fits and their result codes, the Cramer-Rao bound and
-the SNR.
-
-Keys: a point's key is a hash of everything that defines it (the grid's resolved values, the
-mode, the simulator, the estimators and the seed); its random key is ``fold_in(fold_in(key(0),
-crc32(its parameters)), seed)``. A point therefore gives the same rows wherever and whenever it
-runs: a local run, a 2-worker cluster and a resumed run make the same table.
-
-Resuming: a rerun with the same grid and folder computes only the points without a file; an
-interrupted run (Ctrl-C, a killed worker or machine) loses at most the points in flight. A
-point whose simulation or estimation raises is recorded with its error (``status`` 'error')
-and the sweep goes on; delete its file to retry it.
-
-Batching: the points of one configuration and scene run as a batch in one task (the radar, the
-truth and the Cramer-Rao bound computed once), their seeds in turn. The estimators (detectors,
-the fit's solves) are not vmappable, and a ``jax.vmap`` of a batch's map draws over the seeds
-was measured slower than the loop (4.10 s against 2.75 s for 4 seeds on 2 cores,
-``benchmarks/bench_sweep.py``) and not bit-identical to it (XLA fuses the batched means
-differently), which would make a point's map depend on its batch; so it is not used.
-Distributed runs send batches to Dask workers; each worker process keeps its compiled
-functions from batch to batch.
+A grid (TOML) names the axes; every point (the axes' values and one seed) simulates a map (by
+default with :func:`rotsim.mapsim.simulate_map`, with ``--exact`` by the IF simulator), runs the
+estimators, matches them to the truth and writes ``DIR/points/<key>.parquet``; the run gathers
+``results.parquet`` and ``summary.parquet``. A point's key and random key depend only on what
+defines it, so local, distributed and resumed runs give the same table. The grid format, the
+results' columns, resuming and batching are documented in :doc:`/sweeps`.
 """
 
 from __future__ import annotations

@@ -7,35 +7,10 @@
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
-:mod:`estimators`, statistics from :mod:`experiments.metrics`.
-
-Each case is simulated with all four receivers in ``reference`` mode; its key is
+:mod:`estimators`, statistics from :mod:`experiments.metrics`. Each case's key is
 ``fold_in(key(seed), index of the case in Table 2)``, so a case gives the same result whichever
-cases run with it. With ``--input figure`` (default) every receiver's map is rendered as the
-authors' figures (dB, parula, axes, colour bar) and the image pipeline runs on the four renders,
-as the paper did; ``--input map`` runs on the numeric maps.
-
-``--background`` also simulates each case's site without its targets (the same key: the same
-ground clutter and bright static returns; noise from ``fold_in(case key, BACKGROUND_TAG)``),
-as a user records an empty-scene sweep before the trial; CFAR subtracts it and the fit and the
-posterior hold it in their model. The paper's morphological method has no such step.
-
-``--glint LATERAL DEPTH`` (fit and posterior): a prior on the bodies' size, the RMS spread of
-their scatterers across and along the line of sight in metres (:class:`rotsim.glint.Spread`);
-the 90% intervals then hold the glint of such bodies (:mod:`rotsim.glint`). Table 2's person,
-averaged over heading, has 0.034 and 0.035 m (:func:`rotsim.glint.body_spread`).
-``--leakage coherent`` (fit and posterior): each echo and the leakage tone's side lobe added in
-amplitude at the phase that fits best (:func:`estimators.fit.fit_map`'s ``leakage``).
-
-``--match measurable`` pairs the estimates with each body's measurable range and azimuth
-(:func:`rotsim.echoes.measurable`) instead of Table 2's positions; the goals scored against the
-measurable truth (``table3_measurable.csv``, the intervals' coverage) need it, as pairing by the
-car's footprint centre prefers a far scatterer to the face that dominates its return.
-``detections.csv`` holds every estimate with the target it is paired with (empty: a false
-alarm), so the table can be scored again without estimating again.
-
-Table 2 is followed by default (113 targets). ``--text-car`` adds the car of Section 3's text to
-case a (0 deg, 19 m), which Table 2 lacks; with it the paper's "18 zero-angle targets" holds.
+cases run with it; ``--background`` simulates each case's empty site with the same key. The
+options and the files written are documented in :doc:`/estimators/index`.
 """
 
 from __future__ import annotations

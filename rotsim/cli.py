@@ -1,5 +1,7 @@
 """``rotsim`` command line: a thin layer over the functions a notebook calls.
 
+Usage::
+
     rotsim simulate SCENE --out DIR [--frames N] [--seed S] [--mode reference|calibrated] [--db]
                     [--no-bin] [--profiles]
     rotsim process CAPTURE.bin [CAPTURE_1.bin ...] --out map.nc [--frames N] [--mode ...]

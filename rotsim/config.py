@@ -61,7 +61,9 @@ _BOUNDS: dict[str, tuple[float, float, bool]] = {
 class RadarConfig(eqx.Module):
     """A rotating single-chip FMCW radar, defaults from the paper's Table 1 and Section 3.
 
-    Parameters (SI unless the name says otherwise)
+    Every value is in SI units unless its name says otherwise.
+
+    Parameters
     ----------
     samples, chirps, frames, rx, adc_bits : int (static)
         Complex ADC samples per chirp (256), chirps per frame (128), frames per sweep (800),

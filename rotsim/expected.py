@@ -1,27 +1,12 @@
 """The expected range-angle map: what a sweep's map averages to, without drawing any noise.
 
 The fit and the posterior (:mod:`estimators.fit`, :mod:`estimators.posterior`) compare this model
-with a measured map. It is built on the simulator's own physics: targets become
-:class:`rotsim.echoes.Scatterers`, :func:`rotsim.echoes.echoes` gives each one's delay and
-amplitude (radar equation, beam, rotor arm) at the middle of every frame, the IF chain's
-high-pass response is :func:`rotsim.config.if_response`, and the floor is
-:func:`rotsim.signal.noise_floor`. What the model adds is closed-form statistics:
-
-- each scatterer is a tone whose range FFT is the window's transform at its beat frequency,
-  written as shifted Dirichlet kernels (exact for the cosine-sum windows numpy defines);
-- scatterers add in power (their phases change from frame to frame as the arm turns, and an
-  extended target is a grid of them over its extent);
-- per chirp the bin holds signal plus complex Gaussian noise of power ``sigma^2``, so
-  ``magnitude`` and ``reference`` maps average the **Rice mean** of ``|s + n|`` over chirps, and
-  ``calibrated`` maps the mean power ``|s|^2 + sigma^2``; the variance of the chirp mean comes
-  with it (the fit weights its residuals by it);
-- ``reference`` divides by the per-chirp maximum, which the Tx-to-Rx leakage sets: the model
-  uses the leakage tone's own peak.
-
-Static ground clutter and bright returns are random draws of the simulator; the model has none
-of its own. A fit accounts for them with its free floor and model-mismatch variance or, given a
-map of the empty site, holds them as measured: :func:`power_from_map` turns that map into
-signal power per pixel, added to the targets' (:func:`estimators.fit.site_background`).
+with a measured map. It is built on the simulator's own physics (:func:`rotsim.echoes.echoes`,
+:func:`rotsim.config.if_response`, :func:`rotsim.signal.noise_floor`) and adds closed-form
+statistics: each scatterer's tone through the window's exact transform, scatterers added in
+power, the Rice mean of the chirps' magnitudes and the variance of the chirp mean, the leakage
+peak for the authors' normalisation, and an empty site's map turned into signal power
+(:func:`power_from_map`). The model is documented in :doc:`/physics` (the expected map).
 """
 
 from __future__ import annotations
@@ -209,7 +194,7 @@ def _bessel_parts(a, i0e_, i1e_):
 
 @functools.cache
 def rice_series() -> tuple[np.ndarray, np.ndarray]:
-    """Chebyshev coefficients of the two normalised series (see :data:`RICE_DEGREE`),
+    """Chebyshev coefficients of the two normalised series (see ``RICE_DEGREE``),
     interpolated at Chebyshev points from scipy's ``i0e`` and ``i1e``."""
     from scipy import special
 
@@ -391,7 +376,7 @@ def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
 
 
 def leakage_field(radar: Radar, window_name: str, fft_bins: Array) -> Complex[Array, " bins"]:
-    """The leakage tone's complex FFT in ``fft_bins``: :func:`rotsim.signal._leakage_if`
+    """The leakage tone's complex FFT in ``fft_bins``: ``rotsim.signal._leakage_if``
     through the window, the same on every chirp and receiver (its power is
     :func:`leakage_power`)."""
     cfg = radar.config
@@ -507,7 +492,7 @@ def map_leakage_power(
 
 
 def leakage_peak(radar: Radar) -> Array:
-    """Largest |FFT| of the leakage tone over the bins: the authors' per-chirp maximum."""
+    """Largest ``|FFT|`` of the leakage tone over the bins: the authors' per-chirp maximum."""
     return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))
 
 
@@ -685,7 +670,7 @@ def coherent_power(
     """Signal power per receiver and pixel with the scatterers added in *amplitude*: speckle.
 
     Each scatterer's FFT response is that of the IF simulator's beat tone at the frame's middle
-    chirp (:func:`rotsim.signal._scatterer_if`: the carrier phase of its round-trip path from
+    chirp (``rotsim.signal._scatterer_if``: the carrier phase of its round-trip path from
     the antenna on the arm, the IF chain, the receiver's phase) times its complex ``gain`` (per
     scatterer, e.g. :func:`rotsim.signal.scatterer_gains`), through the window's complex
     transform; their sum's squared magnitude is the pixel's power. A body's scatterers then

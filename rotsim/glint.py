@@ -1,53 +1,12 @@
 """Glint: how far a body's interfering scatterers move its apparent azimuth and range.
 
-A body is several scatterers whose echoes add in amplitude. Near the azimuth ``theta_c`` of
-their power-weighted centre, scatterer ``i`` (power weight ``p_i``, azimuth ``theta_i``, random
-phase) contributes to the profile across the sweep with a log-amplitude that changes with the
-boresight ``phi`` at the complex rate ``c_i = (theta_i - theta_c) (1 / (2 w^2) + i k_arm)``:
-
-- ``1 / (2 w^2)``: the two-way amplitude pattern leans towards the scatterer (``w`` the
-  standard deviation of the two-way power pattern, a Gaussian of the same half-power width);
-- ``k_arm = 4 pi arm / lambda``: with the antenna ``arm`` off the rotor axis, the round trip
-  to a scatterer ``d theta`` off the centre changes by ``2 arm d theta`` per radian of turn
-  (:func:`rotsim.geometry.antenna_position`), which turns its phase against the others'.
-
-With many comparable scatterers the sum ``Z`` and its derivative are independent complex
-Gaussians (for a Swerling I body at any count, whose gains are circular Gaussian:
-:func:`rotsim.signal.scatterer_gains`), and a beam-shaped fit peaks where the profile's
-log-slope is cancelled by the beam's, at ``theta_c + w^2 d ln|Z|^2 / d phi``. That shift is
-
-    ``scale * X``, ``scale = sigma_theta sqrt(1 + (2 w^2 k_arm)^2)``,
-
-with ``sigma_theta`` the body's power-weighted RMS azimuth spread and ``X`` the real part of
-the ratio of two independent standard complex normals: density ``(1 + x^2)^(-3/2) / 2``, a
-Student t with 2 degrees of freedom over ``sqrt 2``, median ``|X|`` 0.577, 90% of ``|X|``
-under 2.065, infinite variance. With the arm at zero this is the classic glint (the apparent
-azimuth off the centre by ``X`` times the body's spread); on this rotor (0.05 m arm, 77 GHz,
-44 deg beam) the arm multiplies it by about 17. Along range the same argument with the range
-response in place of the beam gives ``sigma_r X`` (no arm term: the arm moves every
-scatterer's range alike).
-
-Assumptions, and where they fail: small shifts (``sigma_theta k_arm w`` well under 1; where
-it nears 1 the beam bounds the shift and the tails are lighter than ``X``'s: the Monte Carlo
-table of :func:`shift_quantiles` holds that regime, used with ``beam_sigma=``), and a body of
-many comparable scatterers (one dominant scatterer, as a car's specular face, glints less:
-the intervals of :func:`interval_halfwidth` are then conservative, too wide).
-
-Depth: the argument above takes every scatterer in one range cell. A body as deep as a fifth
-of the range bin or more is partly resolved in range: each range bin weights its scatterers by
-their own range responses (a bin beside the body's sees each about in proportion to its
-offset in range, so its sum is uncorrelated with the body's bin's), so each bin sees its own
-interference and its own fades, and a fit over the map's window in range and azimuth (as
-:func:`estimators.fit.fit_map` does) averages their log-slopes. That fills the deep fades
-that make ``X``'s tail, and the shift falls under ``X``'s: on this rotor a body 0.035 m deep
-(0.18 bin, unwindowed) at ``rho`` 0.08 has its 90% point at 1.47 where the flat table has
-1.96 (median 0.49 against 0.59). :func:`shift_quantiles` with ``depth=`` holds it, by Monte
-Carlo over a body Gaussian in azimuth and in depth, fitted in both; its table
-(``rotsim/data/glint_depth_table.json``, for the unwindowed and the Hann range FFT) is read by
-:func:`interval_halfwidth` with ``depth=``. The Monte Carlo is noise-free: the side bins that
-fill the fades hold about ``depth`` of the body's bin's amplitude (-15 dB at 0.18 bin), so
-for a target near the floor, where noise hides them, the depth table's glint is too small;
-its noise term is then the larger one. Beyond one bin deep it is untested.
+A body is several scatterers whose echoes add in amplitude; as the beam turns and the rotor arm
+moves the antenna, their interference moves the peak a beam-shaped fit finds. This module gives
+the law of that shift for a body of a given spread (:class:`Spread`, :func:`body_spread`), the
+Monte Carlo quantiles where the beam bounds it or the body is partly resolved in range
+(:func:`shift_quantiles`, tables in ``rotsim/data/glint_*.json``), and the half-width of an
+interval that holds it (:func:`interval_halfwidth`). The derivation, its assumptions and the
+references are documented in :doc:`/estimators/uncertainty`.
 """
 
 from __future__ import annotations
@@ -298,10 +257,10 @@ def shift_quantiles(
     ``rho`` nears 1 the beam bounds the shift and they fall under them.
 
     ``depth > 0``: the body also has Gaussian range offsets of RMS ``depth`` range bins, each
-    scatterer's range response that of ``window``'s FFT of :data:`SAMPLES` samples
+    scatterer's range response that of ``window``'s FFT of ``SAMPLES`` samples
     (:func:`rotsim.expected.window_transform`, complex). The
     noise-free magnitude map over range bins and ``u`` is fitted as the fit does, with a
-    point's range response times its beam, over :data:`RANGE_WINDOW` bins and ``1.5 w`` about
+    point's range response times its beam, over ``RANGE_WINDOW`` bins and ``1.5 w`` about
     the map's peak, on a grid of range and ``s`` (a parabola in ``s`` at the best range).
 
     Draws come from ``fold_in(key, draw)``, so the table does not depend on ``chunk``.
@@ -360,7 +319,7 @@ def _refine(grid: np.ndarray, score: np.ndarray, step: float) -> np.ndarray:
 
 
 def _range_response(window: str, x: np.ndarray) -> np.ndarray:
-    """A unit tone's response ``x`` bins from it, for ``window``'s FFT of :data:`SAMPLES`
+    """A unit tone's response ``x`` bins from it, for ``window``'s FFT of ``SAMPLES``
     samples, normalised to 1 on the tone (complex)."""
     with jax.enable_x64(True):  # float64 whatever the caller's setting: the table's bits
         h = expected.window_transform(window, SAMPLES, jnp.asarray(x, dtype=jnp.float64))
@@ -436,7 +395,7 @@ def _table() -> tuple[np.ndarray, np.ndarray]:
 @functools.cache
 def _depth_table(window: str) -> tuple[np.ndarray, np.ndarray]:
     """The depth table's rows for ``window`` (``rotsim/data/glint_depth_table.json``) at the
-    :data:`LEVELS` mid-probabilities (interpolated from its own), with the flat table as its
+    ``LEVELS`` mid-probabilities (interpolated from its own), with the flat table as its
     depth-0 rows and its smallest ``rho`` held down to ``rho = 0`` (the shift is linear in
     ``rho`` there): depths, and rows (depth, rho, level)."""
     text = resources.files("rotsim").joinpath("data/glint_depth_table.json").read_text()
@@ -467,11 +426,11 @@ def _lerp(grid: np.ndarray, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def shift_levels(rho: ArrayLike, depth: float = 0.0, window: str = "rect") -> np.ndarray:
-    """``|shift| / (2 rho w)`` at the :data:`LEVELS` mid-probabilities for each ``rho``: the
+    """``|shift| / (2 rho w)`` at the ``LEVELS`` mid-probabilities for each ``rho``: the
     table's rows interpolated linearly in ``rho``; beyond its last row the shift itself is
     held (the beam bounds it), so the ratio falls as ``1 / rho``.
 
-    ``depth`` (RMS, in range bins of ``window``'s range FFT, one of :data:`DEPTH_WINDOWS`):
+    ``depth`` (RMS, in range bins of ``window``'s range FFT, one of ``DEPTH_WINDOWS``):
     the depth table's rows, interpolated linearly in depth too; beyond its deepest row (1 bin)
     that row is held, untested there.
     """

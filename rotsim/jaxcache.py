@@ -16,7 +16,7 @@ def default_path() -> str:
 
 
 def enable(path: str | None = None) -> str:
-    """Cache every compiled program in ``path`` (default :func:`default_path`); returns it."""
+    """Cache every compiled program in ``path`` (default ``default_path``); returns it."""
     import jax
 
     path = default_path() if path is None else path

@@ -86,7 +86,7 @@ def magnitude_frames(
     x: Complex[Array, "n chirps rx samples"],
     chirp_ok: Bool[Array, "n chirps"] | None = None,
 ) -> Float[Array, "n rx samples"]:
-    """The authors' steps without the per-chirp normalisation: mean |FFT| (ADC counts)."""
+    """The authors' steps without the per-chirp normalisation: mean ``|FFT|`` (ADC counts)."""
     return jnp.roll(_chirp_mean(jnp.abs(jnp.fft.fft(x, axis=-1)), chirp_ok), -1, axis=-1)
 
 
@@ -299,7 +299,7 @@ def range_angle_map(
     cfg : RadarConfig
         Sets the axes (frames, FoV, samples, range bin).
     mode : {'reference', 'calibrated', 'magnitude'}
-        ``magnitude`` is the authors' processing without the per-chirp normalisation (mean |FFT|
+        ``magnitude`` is the authors' processing without the per-chirp normalisation (mean ``|FFT|``
         in ADC counts): how the real AWR1843 figure in ``shared/data`` was made.
     db : bool
         Convert to dB (20 log10 of magnitudes, 10 log10 of power); the zeroed near-range bins

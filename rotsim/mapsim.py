@@ -1,43 +1,12 @@
 """The map-domain simulator: a sweep's range-angle map drawn without the IF signal.
 
-The IF simulator (:func:`rotsim.signal.simulate` and :func:`rotsim.maps.range_angle_map`)
-synthesises every chirp's samples and transforms them; a parameter sweep needs thousands of
-maps. :func:`simulate_map` draws the same map from the expected signal power of each pixel
-(:func:`rotsim.expected.scatterer_power`, the physics the IF simulator uses) and the noise the
-FFT leaves in each bin:
-
-- ``noise="chirps"`` (default): per receiver, frame and chirp, each bin holds
-  ``s + n`` with ``|s|^2`` the pixel's signal power and ``n`` complex Gaussian of the bin's
-  noise power (:func:`rotsim.expected.noise_power_per_bin`); the map is the chirp mean of
-  ``|s + n|`` (``reference``, divided by the leakage peak, and ``magnitude``) or of
-  ``|s + n|^2`` (``calibrated``, divided by the window's gain). That is the distribution of a
-  point target's pixel exactly (a Rice variable's mean over chirps, a non-central chi-square),
-  skew at low SNR and few chirps included;
-- ``noise="gaussian"``: the expected map plus Gaussian noise of its variance on each
-  receiver (receiver ``r`` from ``fold_in(key, r)``), right by the central limit theorem when
-  the chirps are many; :func:`rotsim.expected.sample_map` is this.
-
-With ``speckle=True`` a body's scatterers add in amplitude instead, with the IF simulator's
-gains (phases and Swerling amplitudes) for the same key (:func:`rotsim.signal.scatterer_gains`),
-so they interfere as the beam turns and the rotor arm moves the antenna (glint); by default
-they add in power, as the expected map has them.
-
-With ``leakage="coherent"`` every echo also beats with the leakage tone's side lobe at the
-IF simulator's phase for the key (:func:`rotsim.expected.leakage_beat`, per receiver), as a real
-radar's echoes do: without a window (reference and magnitude maps) that is a bump or a dip of
-up to a third of a faint target's power over its beam's peak, whose sign the sweep's phase sets.
-By default the leakage adds in power, as the expected map has it.
-
-What it leaves out, by design: clutter and bright static returns (random draws of the IF
-simulator's ground; the sweeps ask how accuracy depends on the radar, not on one draw of a
-street), and the correlation of neighbouring bins that a
-tapered window (``calibrated`` mode) gives the noise. Swerling targets get one power factor per
-target and sweep on their power sum (exponential for Swerling I, as the IF simulator's body's
-power is); with ``speckle``, each scatterer has the IF simulator's gain.
-
-Random draws (chirps): receiver ``r``, frame ``f`` from ``fold_in(fold_in(key, r), f)``; Swerling
-factors from ``fold_in(key, SWERLING_TAG)`` (with ``speckle``, the IF simulator's gains for
-``key``, :func:`rotsim.signal.scatterer_gains`): the map does not depend on how frames are batched.
+:func:`simulate_map` draws the map a sweep would give from the expected signal power of each
+pixel (:func:`rotsim.expected.scatterer_power`, the physics the IF simulator uses) and the noise
+the FFT leaves in each bin, per receiver, frame and chirp (or, with ``noise="gaussian"``, by the
+central limit theorem), optionally with the bodies' scatterers added in amplitude
+(``speckle=True``) and the leakage beat added coherently (``leakage="coherent"``); it draws no
+clutter. The parameter sweeps use it. Its statistics, what it leaves out and its random draws
+are documented in :doc:`/physics` (the map-domain simulator).
 """
 
 from __future__ import annotations

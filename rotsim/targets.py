@@ -316,7 +316,7 @@ def drone_body(length: float, width: float, tall: float):
 
 
 def scene_scatterers(targets: list[AbstractTarget]) -> Scatterers:
-    """All targets of a scene as one :class:`Scatterers` (target index = list position)."""
+    """All targets of a scene as one :class:`rotsim.echoes.Scatterers` (index = list position)."""
     from rotsim.echoes import concatenate
 
     if not targets:

@@ -516,8 +516,8 @@ def colormap_table(name: str, *, n: int = 1024) -> np.ndarray:
     ----------
     name
         ``"parula"`` (MATLAB's default since R2017a, interpolated linearly from
-        :data:`PARULA_64`), ``"parula_r2014b"`` (the R2014b-R2016b version,
-        :data:`PARULA_R2014B_64`), ``"jet"`` or ``"viridis"`` (from matplotlib).
+        ``PARULA_64``), ``"parula_r2014b"`` (the R2014b-R2016b version,
+        ``PARULA_R2014B_64``), ``"jet"`` or ``"viridis"`` (from matplotlib).
     n
         Number of entries.
 

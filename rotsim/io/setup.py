@@ -1,41 +1,13 @@
 """Capture set-ups: TI mmWave Studio's JSON export (``*.mmwave.json``) and the DCA1000 ``cf.json``.
 
-A DCA1000 capture holds only words; what they mean is in the set-up the device ran. From the
-mmWave Studio export :func:`read_setup` takes, for the first device:
-
-- the chirp, from ``rfConfig.rlProfiles[0].rlProfileCfg_t``: ``startFreqConst_GHz``,
-  ``freqSlopeConst_MHz_usec``, ``idleTimeConst_usec``, ``adcStartTimeConst_usec``,
-  ``rampEndTime_usec``, ``numAdcSamples``, ``digOutSampleRate`` (ksps), ``hpfCornerFreq1/2``
-  (codes 0-3: 175/235/350/700 kHz and 350/700/1400/2800 kHz) and ``rxGain_dB`` (its low six
-  bits: the gain in dB);
-- the frame, from ``rfConfig.rlFrameCfg_t``: ``chirpStartIdx``, ``chirpEndIdx``, ``numLoops``
-  (chirps per frame = loops x chirps per loop), ``numFrames`` (0: until stopped, then the
-  file's size decides) and ``framePeriodicity_msec``;
-- the channels, from ``rfConfig.rlChanCfg_t``: ``rxChannelEn`` and ``txChannelEn`` bit masks;
-- the ADC format, from ``rfConfig.rlAdcOutCfg_t.fmt``: ``b2AdcOutFmt`` (0: real, 1: complex)
-  and ``b2AdcBits`` (0/1/2: 12/14/16 bits), cross-checked against ``adcFmt``/``adcBits`` of
-  ``rawDataCaptureConfig.rlDevDataFmtCfg_t`` where those are present;
-- the words, from ``rawDataCaptureConfig``: ``rlDevDataFmtCfg_t.iqSwapSel`` (0: I first),
-  ``chInterleave`` and ``rlDevLaneEnable_t.laneEn``: 0xF (4 lanes, AWR1243/2243) with
-  ``chInterleave`` 0 (interleaved: per sample, I of every receiver then Q), or 0x3 (2 lanes,
-  xWR16xx/18xx) with ``chInterleave`` 1 (non-interleaved: per chirp, receiver blocks), the
-  pairs TI's own raw-data reader accepts.
-
-The DCA1000's own ``cf.json`` (optional) is checked against it: ``lvdsMode`` (1: 4 lanes,
-2: 2 lanes) and ``dataFormatMode`` (1/2/3: 12/14/16 bits) must agree, ``maxRecFileSize_MB``
-says the capture may be split over ``*_Raw_0.bin``, ``*_Raw_1.bin``, ... A field that is
-missing, of the wrong type or inconsistent is an error naming it (its path in the file), the
-value found and what was expected.
-
-Words to samples (:func:`decode_words`): 12- and 14-bit words are sign-extended from their low
-bits (the DCA1000 stores them unsigned in an int16, as TI's ``readDCA1000.m`` reads them);
-``iqSwapSel = 1`` swaps I and Q; real ADC data are read in the same lane order with one word
-per sample and turned into the analytic signal (an FFT over the samples with the negative
-frequencies removed), so a map of a real capture has the same range axis as a complex one and
-no mirrored targets.
-
-The rotor is not in these files: the field of view, start angle and direction come from the
-user (``--config``) or Table 1's defaults.
+A DCA1000 capture holds only words; what they mean is in the set-up the device ran.
+:func:`read_setup` takes from the mmWave Studio export the chirp profile, the frame, the channel
+masks, the ADC format and what decides the decoding (``iqSwapSel``, the lanes and their
+interleaving), checks the DCA1000's own ``cf.json`` against it, and raises an error naming the
+field's path in the file, the value found and what was expected for a missing, mistyped or
+inconsistent field; :func:`decode_words` turns the words into samples (real ADC data into the
+analytic signal). The rotor is not in these files. The fields read and the decoding rules are
+documented in :doc:`/captures`.
 """
 
 from __future__ import annotations

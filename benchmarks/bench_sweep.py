@@ -17,7 +17,7 @@ straightforward numpy loop, in one run.
    compiled code (each still traces the functions once per process).
 
 Prints a table of times and ratios (numpy or local over rotsim or Dask), and writes it as CSV.
-On a GPU machine the same script measures the GPU (JAX picks it); none was lent here.
+On a GPU machine the same script measures the GPU (JAX picks it).
 """
 
 from __future__ import annotations

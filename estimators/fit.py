@@ -502,8 +502,7 @@ def _local_fits(
 
     Each pair's window, data, weights and its neighbours' rows of ``theta`` (padded with
     dead targets to ``NEIGHBOURS``) are gathered here, and the pairs padded to
-    ``PAIR_SLOTS``: one compiled solver for every bucket and start count (it had been 7-9
-    programs of about 15 s each with the leakage cross term, per process)."""
+    ``PAIR_SLOTS``: one compiled solver for every bucket and start count."""
     n, s = starts.shape[:2]
     t = np.repeat(np.asarray(idx), s)
     pairs = t.size
@@ -571,11 +570,11 @@ def _pair_fits(problem, live, rows, starts, win_f, win_b, data, weight, max_step
         zero = jnp.zeros((), jnp.int32)
         return start, jnp.asarray(jnp.inf, start.dtype), zero, zero
 
-    # a loop over the pairs, not a vmap: batching the solver's while loop re-traced its body
-    # until every carry was batched (about 10 s a program with the leakage cross term, 2.3 s
-    # as a loop), and each pair now stops at its own convergence, not at the slowest lane's.
+    # a loop over the pairs, not a vmap: batching the solver's while loop re-traces its body
+    # until every carry is batched, which compiles much longer than the loop, and in the loop
+    # each pair stops at its own convergence, not at the slowest lane's.
     # The loop's cond skips what is not live (the pad to PAIR_SLOTS, dead targets, second
-    # starts of targets not at an edge): they had been solved in turn since the loop came in
+    # starts of targets not at an edge)
     return jax.lax.map(
         lambda a: jax.lax.cond(a[0], solve, skip, a[1:]),
         (live, rows, starts, win_f, win_b, data, weight),
@@ -871,10 +870,9 @@ def fit_map(
     leakage : {'power', 'coherent'}
         How each target's echo and the leakage tone's side lobe add. ``power`` (default):
         the power sum. ``coherent``: in amplitude, at the phase that fits best
-        (``_Problem.coherent_mean``), on maps where they beat (``leakage_coherent``);
-        it brings IF-simulated 0-deg targets from 2-4 deg off to within 0.5 deg, but moved one
-        target among clutter from 1.8 to 3.0 deg off (the test of the background), so it is
-        not the default yet.
+        (``_Problem.coherent_mean``), on maps where they beat (``leakage_coherent``):
+        without a window the cross term moves a faint target's fitted azimuth over its beam's
+        peak (:doc:`/estimators/fit`).
 
     Returns
     -------
@@ -1361,8 +1359,7 @@ def _edge_restarts(problem, params, real, win_f, win_b, win_n, wdata, steps, tol
     lower chi-square in the target's window wins.
 
     With the leakage's cross term the misfit of a half-cut beam has a second minimum 7-9 deg
-    inward, where the detectors' centroids put the start (measured on IF maps at 180 deg:
-    172.8 deg from the detectors against 179.9 deg from the truth)."""
+    inward, where the detectors' centroids put the start."""
     cfg, beam_deg = problem.radar.config, beamwidth_deg(problem.radar)
     lo = float(cfg.start_deg)
     hi = lo + float(cfg.fov_deg)
@@ -1510,8 +1507,7 @@ def _joint_pairs(problem, value, real, windows, sep, steps):
     ``2 window_deg``, windows that share pixels) solved as pairs, both at once.
 
     The block solves (each target with its neighbours held) zig-zag along the valley of two
-    targets inside one beam: two -5 dBsm points at 8.1 m, 15 and 33 deg were fitted at 4.6 and
-    25.9 deg, and eight more block passes moved the first 2.8, 6.2, 4.0, 6.7 ... 7.3 deg. Each
+    targets inside one beam: each pass moves them degrees along it without converging. Each
     pair (the closest first, a target in one pair) gets one LM over both windows from the block
     solution, kept where it lowers their chi-square. Returns the values, and per target the
     result code and steps of its joint solve (-1 where there was none)."""

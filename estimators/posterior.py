@@ -54,8 +54,7 @@ POSTERIOR_COLUMNS = [
 ]
 RCS_PRIOR_DB = fitmod.RCS_BOX_DB
 # differential-evolution moves: on the fitted scenes' posteriors (range, angle, RCS and floor
-# strongly correlated) their autocorrelation time was 35 steps against 84 for emcee's default
-# stretch move (12 parameters, 26 walkers)
+# strongly correlated) they mix faster than emcee's default stretch move
 MOVES = [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
 # with a Laplace approximation at hand (sample_posterior), most steps are independence
 # proposals from a Student-t about the fit (see laplace_move); the DE moves keep exploring
@@ -179,8 +178,8 @@ def run_emcee(
     ``burn > 0``) those proposals are re-fitted to the second half of the burn-in: its mean
     and covariance (times ``LAPLACE_INFLATE`` squared) for the rest of the run, which
     is a fixed proposal, so the kept chain stays exact. A fit's Gauss-Newton covariance can
-    be several times too narrow in one direction (a banana, a weak target): on Table 3's cases
-    a and dd the autocorrelation times of such groups fell from 12-58 to 5-15 steps.
+    be several times too narrow in one direction (a banana, a weak target), and the re-fitted
+    proposal then mixes much faster.
     """
     p0 = np.asarray(p0, dtype=float)
     if p0.ndim != 2 or p0.shape[0] < 2 * p0.shape[1]:
@@ -522,9 +521,8 @@ def sample_posterior(
     # covariance carries the same factor): A correlated pixels count as one sample
     if solution.corr_area is not None:
         w_fit[:n] /= np.sqrt(np.asarray(solution.corr_area, dtype=float))[:, None, None]
-    # not also by the fit's misfit_scale (its sandwich): tried on four Table 2 cases, the
-    # flattened likelihood let two weak targets' chains spread over the whole prior (angle
-    # SDs of 60-66 deg, means 15-18 deg off) while the coverage rose from 7 to 11 of 13
+    # not also by the fit's misfit_scale (its sandwich): so flattened, the likelihood lets a
+    # weak target's chain spread over the whole prior
     mult_all = np.ones_like(w_fit)
     mult_all[:n] = _overlap(win, np.arange(n), data.shape)
     jx, jf = _window_jacobians(problem, theta, *padded, jnp.asarray(w_fit * mult_all))

@@ -13,7 +13,7 @@ grid from 0.02 to 4) the ``rotsim.glint.LEVELS`` quantiles of ``|shift| / (2 rho
 ``rotsim.glint.DEPTH_LEVELS`` quantiles a row, keys from :func:`depth_row_key`.
 :func:`rotsim.glint.interval_halfwidth` reads both (with ``beam_sigma``; ``depth``); the test
 suite recomputes one row of each and compares it. Each is written atomically (temporary file,
-then rename). The depth table takes about 23 minutes on 2 cores.
+then rename). The depth table's Monte Carlo takes tens of minutes on a laptop CPU.
 """
 
 from __future__ import annotations

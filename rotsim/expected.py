@@ -177,8 +177,8 @@ def rice_mean(nu2: Array, sigma2: Array) -> Array:
 
 # F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and its derivative F'(a) = i0e(a) + i1e(a) in float32 as
 # Chebyshev series in x = (a - c) / (a + c) on [-1, 1) of F / sqrt(1 + 8a/pi) and
-# F' sqrt(1 + pi a / 2), both 1 at a = 0 and tending to 1 as a grows: XLA's scaled Bessel
-# functions took 7x the time of the rest of the Rice mean. With c = 2 and degree 16 both are
+# F' sqrt(1 + pi a / 2), both 1 at a = 0 and tending to 1 as a grows, which are much cheaper
+# than XLA's scaled Bessel functions. With c = 2 and degree 16 both are
 # within 5e-8 of scipy's float64 values for every a >= 0 (tested), under float32's rounding;
 # float64 keeps the Bessel functions
 RICE_SCALE = 2.0
@@ -333,7 +333,7 @@ def _rect_tone_power(a2: Array, nu: Array, bins: Array, n: int) -> Array:
 @_rect_tone_power.defjvp
 def _rect_tone_power_jvp(n, primals, tangents):
     # the kernel's derivative is written out: autodiff of the where-branches and quotients
-    # kept several (frames, k, bins) intermediates and took 7x the map's time
+    # keeps several (frames, k, bins) intermediates, several times the map's own cost
     a2, nu, bins = primals
     da2, dnu, _ = tangents
     gain, dgain = _rect_parts(nu, bins, n)
@@ -501,7 +501,7 @@ class MapConstants(eqx.Module):
 
     A fit or a sampler evaluates the model thousands of times with the radar fixed; with these
     computed once (:func:`map_constants`) its programs neither trace nor run the leakage's and
-    the floor's spectra at every call (they were 80% of :func:`map_from_power`'s operations).
+    the floor's spectra at every call (most of :func:`map_from_power`'s operations).
     """
 
     noise: Float[Array, " bins"]  # noise_power_per_bin

@@ -22,9 +22,11 @@ DOCS = Path(__file__).resolve().parent
 REPO = DOCS.parent
 sys.path.insert(0, str(REPO))
 
-# the environment the notebooks run in (their kernels inherit it)
+# the environment the notebooks run in (their kernels inherit it): the shared data folder, and
+# matplotlib's inline backend, headless like Agg but drawing each cell's figures into the page
+# (Agg, which .ci/run sets for the tests, would leave the pages without figures)
 os.environ.setdefault("ROTSIM_DATA", str(REPO.parent / "shared" / "data"))
-os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
 
 # the executed notebooks: a generated copy of ../notebooks (never edited here)
 _NOTEBOOKS = DOCS / "notebooks"

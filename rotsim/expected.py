@@ -1,27 +1,12 @@
 """The expected range-angle map: what a sweep's map averages to, without drawing any noise.
 
 The fit and the posterior (:mod:`estimators.fit`, :mod:`estimators.posterior`) compare this model
-with a measured map. It is built on the simulator's own physics: targets become
-:class:`rotsim.echoes.Scatterers`, :func:`rotsim.echoes.echoes` gives each one's delay and
-amplitude (radar equation, beam, rotor arm) at the middle of every frame, the IF chain's
-high-pass response is :func:`rotsim.config.if_response`, and the floor is
-:func:`rotsim.signal.noise_floor`. What the model adds is closed-form statistics:
-
-- each scatterer is a tone whose range FFT is the window's transform at its beat frequency,
-  written as shifted Dirichlet kernels (exact for the cosine-sum windows numpy defines);
-- scatterers add in power (their phases change from frame to frame as the arm turns, and an
-  extended target is a grid of them over its extent);
-- per chirp the bin holds signal plus complex Gaussian noise of power ``sigma^2``, so
-  ``magnitude`` and ``reference`` maps average the **Rice mean** of ``|s + n|`` over chirps, and
-  ``calibrated`` maps the mean power ``|s|^2 + sigma^2``; the variance of the chirp mean comes
-  with it (the fit weights its residuals by it);
-- ``reference`` divides by the per-chirp maximum, which the Tx-to-Rx leakage sets: the model
-  uses the leakage tone's own peak.
-
-Static ground clutter and bright returns are random draws of the simulator; the model has none
-of its own. A fit accounts for them with its free floor and model-mismatch variance or, given a
-map of the empty site, holds them as measured: :func:`power_from_map` turns that map into
-signal power per pixel, added to the targets' (:func:`estimators.fit.site_background`).
+with a measured map. It is built on the simulator's own physics (:func:`rotsim.echoes.echoes`,
+:func:`rotsim.config.if_response`, :func:`rotsim.signal.noise_floor`) and adds closed-form
+statistics: each scatterer's tone through the window's exact transform, scatterers added in
+power, the Rice mean of the chirps' magnitudes and the variance of the chirp mean, the leakage
+peak for the authors' normalisation, and an empty site's map turned into signal power
+(:func:`power_from_map`). The model is documented in :doc:`/physics` (the expected map).
 """
 
 from __future__ import annotations
@@ -192,8 +177,8 @@ def rice_mean(nu2: Array, sigma2: Array) -> Array:
 
 # F(a) = (1 + 2a) i0e(a) + 2a i1e(a) and its derivative F'(a) = i0e(a) + i1e(a) in float32 as
 # Chebyshev series in x = (a - c) / (a + c) on [-1, 1) of F / sqrt(1 + 8a/pi) and
-# F' sqrt(1 + pi a / 2), both 1 at a = 0 and tending to 1 as a grows: XLA's scaled Bessel
-# functions took 7x the time of the rest of the Rice mean. With c = 2 and degree 16 both are
+# F' sqrt(1 + pi a / 2), both 1 at a = 0 and tending to 1 as a grows, which are much cheaper
+# than XLA's scaled Bessel functions. With c = 2 and degree 16 both are
 # within 5e-8 of scipy's float64 values for every a >= 0 (tested), under float32's rounding;
 # float64 keeps the Bessel functions
 RICE_SCALE = 2.0
@@ -209,7 +194,7 @@ def _bessel_parts(a, i0e_, i1e_):
 
 @functools.cache
 def rice_series() -> tuple[np.ndarray, np.ndarray]:
-    """Chebyshev coefficients of the two normalised series (see :data:`RICE_DEGREE`),
+    """Chebyshev coefficients of the two normalised series (see ``RICE_DEGREE``),
     interpolated at Chebyshev points from scipy's ``i0e`` and ``i1e``."""
     from scipy import special
 
@@ -348,7 +333,7 @@ def _rect_tone_power(a2: Array, nu: Array, bins: Array, n: int) -> Array:
 @_rect_tone_power.defjvp
 def _rect_tone_power_jvp(n, primals, tangents):
     # the kernel's derivative is written out: autodiff of the where-branches and quotients
-    # kept several (frames, k, bins) intermediates and took 7x the map's time
+    # keeps several (frames, k, bins) intermediates, several times the map's own cost
     a2, nu, bins = primals
     da2, dnu, _ = tangents
     gain, dgain = _rect_parts(nu, bins, n)
@@ -391,7 +376,7 @@ def leakage_power(radar: Radar, window_name: str) -> Float[Array, " samples"]:
 
 
 def leakage_field(radar: Radar, window_name: str, fft_bins: Array) -> Complex[Array, " bins"]:
-    """The leakage tone's complex FFT in ``fft_bins``: :func:`rotsim.signal._leakage_if`
+    """The leakage tone's complex FFT in ``fft_bins``: ``rotsim.signal._leakage_if``
     through the window, the same on every chirp and receiver (its power is
     :func:`leakage_power`)."""
     cfg = radar.config
@@ -507,7 +492,7 @@ def map_leakage_power(
 
 
 def leakage_peak(radar: Radar) -> Array:
-    """Largest |FFT| of the leakage tone over the bins: the authors' per-chirp maximum."""
+    """Largest ``|FFT|`` of the leakage tone over the bins: the authors' per-chirp maximum."""
     return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))
 
 
@@ -516,7 +501,7 @@ class MapConstants(eqx.Module):
 
     A fit or a sampler evaluates the model thousands of times with the radar fixed; with these
     computed once (:func:`map_constants`) its programs neither trace nor run the leakage's and
-    the floor's spectra at every call (they were 80% of :func:`map_from_power`'s operations).
+    the floor's spectra at every call (most of :func:`map_from_power`'s operations).
     """
 
     noise: Float[Array, " bins"]  # noise_power_per_bin
@@ -685,7 +670,7 @@ def coherent_power(
     """Signal power per receiver and pixel with the scatterers added in *amplitude*: speckle.
 
     Each scatterer's FFT response is that of the IF simulator's beat tone at the frame's middle
-    chirp (:func:`rotsim.signal._scatterer_if`: the carrier phase of its round-trip path from
+    chirp (``rotsim.signal._scatterer_if``: the carrier phase of its round-trip path from
     the antenna on the arm, the IF chain, the receiver's phase) times its complex ``gain`` (per
     scatterer, e.g. :func:`rotsim.signal.scatterer_gains`), through the window's complex
     transform; their sum's squared magnitude is the pixel's power. A body's scatterers then

@@ -9,17 +9,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import xarray as xr
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-
-from rotsim.atomic import atomic_path  # noqa: E402
-from rotsim.dataset import check_map  # noqa: E402
-from rotsim.io.figure import colormap_table  # noqa: E402
+from rotsim.atomic import atomic_path
+from rotsim.dataset import check_map
+from rotsim.io.figure import colormap_table
 
 # The authors' figures: MATLAB's default figure of 560 x 420 px at 96 dpi, saved by ``saveas``.
 FIGSIZE_IN = (5.833, 4.375)
@@ -76,7 +73,10 @@ def render_figure(
         clim = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     (r0, r1), (top, bottom) = plot_extents(ds)
     extent = (r0, r1, bottom, top)
-    fig, ax = plt.subplots(figsize=figsize, dpi=dpi)
+    # a Figure of its own, outside pyplot: no backend is chosen or changed, so a notebook's
+    # inline figures stay as they are, and nothing is left open
+    fig = Figure(figsize=figsize, dpi=dpi)
+    ax = fig.subplots()
     # -inf (MATLAB's mag2db(0)) shows as the lowest colour, as imagesc does
     shown = np.where(np.isfinite(values), values, clim[0])
     im = ax.imshow(
@@ -96,9 +96,6 @@ def render_figure(
     for r, a, label in annotate or []:
         ax.plot(r, a, "r+", ms=8)
         ax.annotate(label, (r, a), color="r", fontsize=7, xytext=(3, 3), textcoords="offset points")
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=dpi)
-    finally:
-        plt.close(fig)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
     return path

@@ -44,7 +44,8 @@ seeds = {seeds}
 estimators = ["fit"]
 batch = 2
 
-[[targets]]
+[[target]]
+kind = "map"
 range_m = 9.1
 angle_deg = 60.0
 rcs_dbsm = [-10.0, 0.0]

@@ -3,30 +3,30 @@ beam and the SNR, run on a laptop or, unchanged, on a Dask cluster.
 
     rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
 
-The grid (TOML; every value a number, a list, or a range ``{start, stop, num}`` / ``{start,
-stop, step}``, both ends included; lists and ranges are the grid's axes)::
+The grid is a TOML file with the tables and keys of a scene file (``[radar]``, ``[beam]``,
+``[clutter]``, ``[leakage]``, ``[[target]]``) and its own ``[sweep]``, ``[simulator]`` and
+``[scene]``; any value may be a list or a range ``{start, stop, num}`` / ``{start, stop,
+step}`` (both ends included): the grid's axes. The schema of both is ``docs/files.md``::
 
     [sweep]
     seeds = 8                       # seeds 0..7, or a list of seeds
     estimators = ["morph", "fit"]   # of morph, cfar, fit, posterior
     mode = "reference"              # the map's mode
 
-    [config]                        # RadarConfig fields, and rotor_deg_per_s (sets the frame
-    frames = [200, 400, 800]        #   period from the FoV and the frames)
+    [radar]                         # RadarConfig fields, and rotor_deg_per_s
+    frames = [200, 400, 800]
     fov_deg = [90.0, 180.0]
 
-    [radar]
+    [beam]
     hpbw_az_deg = [8.0, 16.0]       # a Gaussian beam's HPBW (default: the fitted beam)
-    clutter = false                 # the IF simulator's ground clutter (--exact only)
-    speckle = false                 # scatterers add in amplitude, with the IF simulator's
-                                    #   phases: bodies glint (map domain; --exact always does)
 
-    [[targets]]                     # point (or extended) targets: slant range, azimuth, RCS
+    [[target]]                      # kind = "map": slant range, azimuth, RCS as the map sees
+    kind = "map"                    #   them; or a scene's kinds (point, person, car, drone)
     range_m = 9.1
     angle_deg = 30.0
     rcs_dbsm = {start = -20.0, stop = 10.0, step = 5.0}
 
-    # or, instead of [[targets]], scenes: Table 2 cases or scene TOML files
+    # or, instead of [[target]], scenes: Table 2 cases or scene TOML files
     # [scene]
     # scenes = ["table2:a", "street.toml"]
 
@@ -82,6 +82,7 @@ import pandas as pd
 
 from rotsim import config as cfgmod
 from rotsim import jaxcache
+from rotsim import scene as scenemod
 from rotsim.atomic import atomic_path
 
 __all__ = [
@@ -99,11 +100,31 @@ __all__ = [
 ESTIMATORS = ("morph", "cfar", "fit", "posterior")
 MODES = ("reference", "magnitude", "calibrated")
 SWEEP_KEYS = ("seeds", "estimators", "mode", "batch")
-RADAR_KEYS = ("hpbw_az_deg", "hpbw_el_deg", "clutter", "speckle")
-FLAGS = ("clutter", "speckle")  # the radar's keys that are true or false
-TARGET_KEYS = ("range_m", "angle_deg", "rcs_dbsm", "range_extent_m", "angle_extent_deg")
-TABLES = ("sweep", "config", "radar", "targets", "scene")
-DERIVED_CONFIG = ("rotor_deg_per_s",)
+SIMULATOR_KEYS = ("speckle",)
+TABLES = ("sweep", *scenemod.TABLES, "simulator", "scene")
+# A grid's values are named in its points (and the results' columns) by a prefix and the key:
+# config. for [radar], radar. for [beam] and [simulator], radar.clutter for [clutter] enabled,
+# clutter. and leakage. for their tables, targets.<i>. for kind = "map" targets, target.<i>.
+# for the scene's kinds. These are the values' fixed internal names, not the tables' names: a
+# point's key and random key are hashes of them, so renaming a table leaves the keys alone.
+
+# a grid's targets of the scene's kinds take the scene's keys but its outputs
+SCENE_TARGET_KEYS = tuple(
+    sorted(scenemod.TARGET_KEYS - {"measurable_range_m", "measurable_angle_deg"})
+)
+MAP_COLUMNS = ("range_m", "angle_deg", "rcs_dbsm", "range_extent_m", "angle_extent_deg")
+# tables and keys a grid does not take, that other grids' files may hold: the error says
+# where their values go
+RENAMED_TABLES = {
+    "config": "[radar] (RadarConfig's fields and rotor_deg_per_s, as in a scene file)",
+    "targets": '[[target]] (kind = "map" for a target as the map sees it)',
+}
+RENAMED_RADAR_KEYS = {
+    "hpbw_az_deg": "[beam] hpbw_az_deg",
+    "hpbw_el_deg": "[beam] hpbw_el_deg",
+    "clutter": "[clutter] enabled",
+    "speckle": "[simulator] speckle",
+}
 GATE_M, GATE_DEG = 3.0, 20.0  # matching gate, as table3's
 DEFAULT_BATCH = 4
 
@@ -250,8 +271,103 @@ def _unknown(where: str, got: Iterable[str], allowed: Sequence[str]) -> None:
             raise GridError(f"unknown key {where + k!r}: expected one of {', '.join(allowed)}")
 
 
+def _grid_targets(targets: Any) -> dict[str, list[Any]]:
+    """The values of a grid's [[target]] tables: kind = "map" targets as ``targets.<i>.<key>``
+    (their numbers), the scene's kinds as ``target.<i>.<key>`` (built by the scene's parser)."""
+    if not isinstance(targets, list) or not targets:
+        raise GridError('target must be an array of tables: [[target]] kind = "map" ...')
+    values: dict[str, list[Any]] = {}
+    scene_kinds = tuple(scenemod.KINDS)
+    kinds = []
+    for i, t in enumerate(targets):
+        where = f"target[{i}]"
+        if not isinstance(t, dict):
+            raise GridError(f"{where} is {t!r}, expected a table")
+        if "kind" not in t:
+            kinds_text = ", ".join((scenemod.MAP_KIND, *scene_kinds))
+            raise GridError(f"{where} has no kind: expected one of {kinds_text}")
+        kind = _values(f"{where}.kind", t["kind"], kind=str)
+        for k in kind:
+            if k != scenemod.MAP_KIND and k not in scene_kinds:
+                raise GridError(
+                    f"{where}.kind has {k!r}, expected one of {scenemod.MAP_KIND}, "
+                    f"{', '.join(scene_kinds)}"
+                )
+        is_map = scenemod.MAP_KIND in kind
+        if is_map and len(kind) > 1:
+            raise GridError(
+                f'{where}.kind = {kind!r}: kind = "map" cannot be an axis with the scene\'s kinds'
+            )
+        kinds.append(is_map)
+        if is_map:
+            _unknown(f"{where}.", t, scenemod.MAP_TARGET_KEYS)
+        else:
+            for k in ("measurable_range_m", "measurable_angle_deg"):
+                if k in t:
+                    raise GridError(
+                        f"{where}.{k} is an output of rotsim simulate (the truth a scene.toml "
+                        "holds), not an input: delete it"
+                    )
+            _unknown(f"{where}.", t, SCENE_TARGET_KEYS)
+        for need in ("range_m", "angle_deg"):
+            if need not in t:
+                raise GridError(f"{where} has no {need}: each target needs one")
+        name = t.get("name")
+        if name is not None and not isinstance(name, str):
+            raise GridError(f"{where}.name is {name!r}, expected a string")
+        if is_map:
+            for k, v in t.items():
+                if k in MAP_COLUMNS:
+                    values[f"targets.{i}.{k}"] = [float(x) for x in _values(f"{where}.{k}", v)]
+            if name is not None:
+                values[f"targets.{i}.name"] = [name]
+            continue
+        for k, v in t.items():
+            if k == "kind":
+                values[f"target.{i}.kind"] = kind
+            elif k == "name":
+                values[f"target.{i}.name"] = [name]
+            elif k == "swerling":
+                values[f"target.{i}.{k}"] = _values(f"{where}.{k}", v, kind=int)
+            elif k == "velocity_mps":
+                values[f"target.{i}.{k}"] = _velocities(f"{where}.{k}", v)
+            else:
+                values[f"target.{i}.{k}"] = [float(x) for x in _values(f"{where}.{k}", v)]
+    if any(kinds) and not all(kinds):
+        raise GridError(
+            'the grid mixes kind = "map" targets with the scene\'s kinds: give one or the other'
+        )
+    return values
+
+
+def _velocities(name: str, v: Any) -> list[Any]:
+    """A grid's velocity_mps: radial speeds, or [vx, vy, vz] vectors in a list."""
+    if isinstance(v, list) and len(v) == 3 and all(not isinstance(x, list | dict) for x in v):
+        raise GridError(
+            f"{name} = {v!r} is ambiguous in a grid, where a list is an axis: write one vector "
+            "as [[vx, vy, vz]] and an axis of three radial speeds as {start, stop, num = 3}"
+        )
+    items = v if isinstance(v, list) else [v]
+    out: list[Any] = []
+    for x in items:
+        if isinstance(x, list):
+            out.append([_number(name, c) for c in x])
+        else:
+            out.extend(float(y) for y in _values(name, x))
+    if not out:
+        raise GridError(f"{name} is an empty list: give at least one value")
+    return out
+
+
 def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "grid") -> Grid:
-    """Check a grid's tables and keys and resolve its values (see the module docstring)."""
+    """Check a grid's tables and keys and resolve its values (the schema: ``docs/files.md``)."""
+    for table in data:
+        if table in RENAMED_TABLES:
+            written = "[[targets]]" if table == "targets" else f"[{table}]"
+            raise GridError(
+                f"{source}: the grid's {written} is {RENAMED_TABLES[table]} now, the tables and "
+                "keys of a scene file"
+            )
     _unknown("", data, TABLES)
     sweep = data.get("sweep", {})
     _unknown("sweep.", sweep, SWEEP_KEYS)
@@ -283,34 +399,52 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
         raise GridError(f"sweep.batch is {batch!r}, expected an integer >= 1")
 
     values: dict[str, list[Any]] = {}
-    config = data.get("config", {})
-    fields = cfgmod.field_names()
-    _unknown("config.", config, (*fields, *DERIVED_CONFIG))
-    for k, v in config.items():
-        kind = int if k in cfgmod.STATIC_FIELDS else (int, float)
-        vals = _values(f"config.{k}", v, kind=kind)
-        values[f"config.{k}"] = [x if k in cfgmod.STATIC_FIELDS else float(x) for x in vals]
     radar = data.get("radar", {})
-    _unknown("radar.", radar, RADAR_KEYS)
+    for k in radar:
+        if k in RENAMED_RADAR_KEYS:
+            raise GridError(
+                f"radar.{k}: [radar] holds RadarConfig's fields, as in a scene file; "
+                f"{k} is {RENAMED_RADAR_KEYS[k]} now"
+            )
+    _unknown("radar.", radar, scenemod.RADAR_KEYS)
+    if "rotor_deg_per_s" in radar and "frame_period_s" in radar:
+        raise GridError(
+            "radar.rotor_deg_per_s and radar.frame_period_s both given: the rotor's speed sets "
+            "the frame period, give one of them"
+        )
     for k, v in radar.items():
-        kind = bool if k in FLAGS else (int, float)
+        kind = int if k in cfgmod.STATIC_FIELDS else (int, float)
         vals = _values(f"radar.{k}", v, kind=kind)
-        values[f"radar.{k}"] = vals if k in FLAGS else [float(x) for x in vals]
-    if "targets" in data and "scene" in data:
-        raise GridError("the grid has both [[targets]] and [scene]: give one of them")
-    if "targets" in data:
-        targets = data["targets"]
-        if not isinstance(targets, list) or not targets:
-            raise GridError("targets must be an array of tables: [[targets]] range_m = ...")
-        for i, t in enumerate(targets):
-            if not isinstance(t, dict):
-                raise GridError(f"targets[{i}] is {t!r}, expected a table")
-            _unknown(f"targets[{i}].", t, TARGET_KEYS)
-            for need in ("range_m", "angle_deg"):
-                if need not in t:
-                    raise GridError(f"targets[{i}] has no {need}: each target needs one")
-            for k, v in t.items():
-                values[f"targets.{i}.{k}"] = [float(x) for x in _values(f"targets[{i}].{k}", v)]
+        values[f"config.{k}"] = [x if k in cfgmod.STATIC_FIELDS else float(x) for x in vals]
+    beam = data.get("beam", {})
+    _unknown("beam.", beam, scenemod.BEAM_KEYS)
+    for k, v in beam.items():
+        values[f"radar.{k}"] = [float(x) for x in _values(f"beam.{k}", v)]
+    clutter = data.get("clutter", {})
+    _unknown("clutter.", clutter, scenemod.CLUTTER_KEYS)
+    for k, v in clutter.items():
+        if k == "enabled":
+            values["radar.clutter"] = _values("clutter.enabled", v, kind=bool)
+        elif k in ("angles", "bright"):
+            values[f"clutter.{k}"] = _values(f"clutter.{k}", v, kind=int)
+        else:
+            values[f"clutter.{k}"] = [float(x) for x in _values(f"clutter.{k}", v)]
+    if False in values.get("radar.clutter", []) and any(k.startswith("clutter.") for k in values):
+        raise GridError(
+            "clutter.enabled = false takes no other [clutter] key: give one or the other"
+        )
+    leakage = data.get("leakage", {})
+    _unknown("leakage.", leakage, scenemod.LEAKAGE_KEYS)
+    for k, v in leakage.items():
+        values[f"leakage.{k}"] = [float(x) for x in _values(f"leakage.{k}", v)]
+    simulator = data.get("simulator", {})
+    _unknown("simulator.", simulator, SIMULATOR_KEYS)
+    for k, v in simulator.items():
+        values[f"radar.{k}"] = _values(f"simulator.{k}", v, kind=bool)
+    if "target" in data and "scene" in data:
+        raise GridError("the grid has both [[target]] and [scene]: give one of them")
+    if "target" in data:
+        values.update(_grid_targets(data["target"]))
     elif "scene" in data:
         scene = data["scene"]
         _unknown("scene.", scene, ("scenes",))
@@ -318,7 +452,7 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
             raise GridError("[scene] has no scenes: give scenes = ['table2:a', 'file.toml']")
         values["scene"] = _values("scene.scenes", scene["scenes"], kind=str)
     else:
-        raise GridError(f"{source}: no targets: give [[targets]] or [scene] scenes = [...]")
+        raise GridError(f"{source}: no targets: give [[target]] tables or [scene] scenes = [...]")
     axes = {k: v for k, v in values.items() if len(v) > 1}
     fixed = {k: v[0] for k, v in values.items() if len(v) == 1}
     return Grid(
@@ -337,45 +471,60 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
 # ---------------------------------------------------------------------------------------------
 
 
+def _tables(params: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The point's [radar], [beam], [clutter] and [leakage] tables from its values."""
+    tables: dict[str, dict[str, Any]] = {}
+    for k, v in params.items():
+        prefix, _, key = k.partition(".")
+        if prefix == "config":
+            tables.setdefault("radar", {})[key] = v
+        elif prefix == "radar" and key in scenemod.BEAM_KEYS:
+            tables.setdefault("beam", {})[key] = v
+        elif k == "radar.clutter":
+            tables.setdefault("clutter", {})["enabled"] = v
+        elif prefix in ("clutter", "leakage"):
+            tables.setdefault(prefix, {})[key] = v
+    return tables
+
+
 def _radar(params: dict[str, Any]):
-    """The point's radar: the configuration overrides, the beam and the clutter."""
-    from rotsim.beam import GaussianBeam, default_beam
+    """The point's radar: its tables over the default radar of a grid (the fitted beam, no
+    clutter), built as a scene file's."""
+    from rotsim.beam import default_beam
     from rotsim.signal import Radar, no_clutter
 
-    over = {k.split(".", 1)[1]: v for k, v in params.items() if k.startswith("config.")}
-    speed = over.pop("rotor_deg_per_s", None)
-    cfg = cfgmod.from_dict(over)
-    if speed is not None:
-        if not speed > 0:
-            raise GridError(f"config.rotor_deg_per_s is {speed!r}, expected > 0")
-        # the rotor sweeps the FoV in `frames` frame periods
-        cfg = cfgmod.replace(cfg, frame_period_s=float(cfg.fov_deg) / cfg.frames / speed)
-    hp = params.get("radar.hpbw_az_deg")
-    el = params.get("radar.hpbw_el_deg")
-    beam: Any
-    if hp is None and el is None:
-        beam = default_beam()
-    else:
-        d = default_beam()
-        beam = GaussianBeam(
-            hpbw_az_deg=float(d.hpbw_az_deg) if hp is None else hp,
-            hpbw_el_deg=float(d.hpbw_el_deg) if el is None else el,
-        )
-    if bool(params.get("radar.clutter", False)):
-        return Radar(config=cfg, beam=beam)
-    return Radar(config=cfg, beam=beam, clutter=no_clutter())
+    base = Radar(beam=default_beam(), clutter=no_clutter())
+    try:
+        return scenemod.radar_from_tables(_tables(params), base)
+    except scenemod.SceneError as exc:
+        raise GridError(str(exc)) from exc
 
 
 def _targets(params: dict[str, Any]):
     from rotsim import expected
 
     idx = sorted({int(k.split(".")[1]) for k in params if k.startswith("targets.")})
-    cols = {k: [] for k in TARGET_KEYS}
+    cols = {k: [] for k in MAP_COLUMNS}
     for i in idx:
-        for k in TARGET_KEYS:
+        for k in MAP_COLUMNS:
             default = {"rcs_dbsm": 0.0, "range_extent_m": 0.0, "angle_extent_deg": 0.0}.get(k)
             cols[k].append(params.get(f"targets.{i}.{k}", default))
     return expected.MapTargets(**{k: np.asarray(v, dtype=float) for k, v in cols.items()})
+
+
+def _target_names(params: dict[str, Any]) -> list[str]:
+    """The kind = "map" targets' names: their ``name``, or target-<i>."""
+    idx = sorted({int(k.split(".")[1]) for k in params if k.startswith("targets.")})
+    return [params.get(f"targets.{i}.name", f"target-{i}") for i in idx]
+
+
+def _scene_targets(params: dict[str, Any]) -> list[dict[str, Any]]:
+    """A grid's [[target]] tables of the scene's kinds, as a scene file's."""
+    idx = sorted({int(k.split(".")[1]) for k in params if k.startswith("target.")})
+    return [
+        {k.split(".", 2)[2]: v for k, v in params.items() if k.startswith(f"target.{i}.")}
+        for i in idx
+    ]
 
 
 @dataclass
@@ -393,25 +542,32 @@ class _Setting:
 
 def _setting(p: Point) -> _Setting:
     from rotsim import expected, pipeline
-    from rotsim import scene as scenemod
     from rotsim.targets import scene_scatterers
 
     radar = _radar(p.params)
-    if p.params.get("radar.clutter", False) and p.simulator == "map":
+    clutter = [k for k in p.params if k.startswith("clutter.")]
+    if (p.params.get("radar.clutter", False) or clutter) and p.simulator == "map":
+        given = "clutter.enabled = true" if p.params.get("radar.clutter") else clutter[0]
         raise GridError(
-            "radar.clutter = true needs the IF simulator: the map domain draws no clutter "
-            "(run with --exact)"
+            f"{given} needs the IF simulator: the map domain draws no clutter (run with --exact)"
         )
     if p.params.get("radar.speckle") is False and p.simulator == "if":
         raise GridError(
-            "radar.speckle = false needs the map domain: the IF simulator's scatterers always "
-            "add in amplitude (run without --exact)"
+            "simulator.speckle = false needs the map domain: the IF simulator's scatterers "
+            "always add in amplitude (run without --exact)"
         )
-    if "scene" in p.params:
-        spec = str(p.params["scene"])
-        if not spec.startswith("table2:") and not Path(spec).is_absolute():
-            spec = str(Path(p.base) / spec)
-        sc = scenemod.load_scene(spec, radar=radar)
+    scene_targets = _scene_targets(p.params)
+    if "scene" in p.params or scene_targets:
+        if scene_targets:
+            try:
+                sc = scenemod.parse_scene({"target": scene_targets}, source="grid", radar=radar)
+            except scenemod.SceneError as exc:
+                raise GridError(str(exc)) from exc
+        else:
+            spec = str(p.params["scene"])
+            if not spec.startswith("table2:") and not Path(spec).is_absolute():
+                spec = str(Path(p.base) / spec)
+            sc = scenemod.load_scene(spec, radar=radar)
         scat = scene_scatterers(list(sc.targets))
         t = pipeline.truth(sc)
         truth = np.stack([t.measurable_range_m, t.measurable_angle_deg], axis=1)
@@ -419,10 +575,9 @@ def _setting(p: Point) -> _Setting:
         crb = np.full((len(names), 2), np.nan)  # bodies: no point-target bound
         source = scat
     else:
-        mt = _targets(p.params)
+        mt, names = _targets(p.params), _target_names(p.params)
         scat = expected.scatterers(radar.config, mt, quad=expected.default_quad(mt))
         truth = np.stack([np.asarray(mt.range_m), np.asarray(mt.angle_deg)], axis=1)
-        names = [f"target-{i}" for i in range(mt.count)]
         if expected.default_quad(mt) > 1:  # extended targets: no point-target bound
             crb = np.full((mt.count, 2), np.nan)
             source = scat

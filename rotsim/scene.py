@@ -1,10 +1,12 @@
 """Scenes: TOML files or ``table2:<case>``, parsed with errors that name the key.
 
-A scene TOML lists ``[[target]]`` tables with ``kind`` (point, person, car, drone), ``range_m``,
-``angle_deg`` and optional ``name``, ``height_m``, ``heading_deg``, ``rcs_dbsm``,
-``velocity_mps`` (a number: radial, or [vx, vy, vz]) and ``swerling`` (0, 1 or 3). Optional
-``[radar]``, ``[beam]``, ``[clutter]`` and ``[leakage]`` tables override the defaults. Table 2 of
-the paper is encoded once in ``rotsim/data/table2.toml``.
+A scene file lists ``[[target]]`` tables (``kind``, ``range_m``, ``angle_deg``, ...) and may
+override the radar with ``[radar]``, ``[beam]``, ``[clutter]`` and ``[leakage]`` tables. Scene
+and sweep grid files share these tables and keys (a grid adds its own, and takes lists and
+ranges as axes); the schema of both is documented once, in ``docs/files.md``, and its key lists
+live here (:data:`RADAR_KEYS`, :data:`BEAM_KEYS`, :data:`CLUTTER_KEYS`, :data:`LEAKAGE_KEYS`,
+:data:`TARGET_KEYS`), with :func:`radar_from_tables`, which both file kinds build their radar
+with. Table 2 of the paper is encoded once in ``rotsim/data/table2.toml``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from rotsim import config as cfgmod
 from rotsim.beam import GaussianBeam, default_beam
 from rotsim.config import ConfigError
-from rotsim.signal import Clutter, Leakage, Radar
+from rotsim.signal import Clutter, Leakage, Radar, no_clutter
 from rotsim.targets import KINDS, AbstractTarget
 
 TARGET_KEYS = {
@@ -38,7 +40,27 @@ TARGET_KEYS = {
     "measurable_range_m",
     "measurable_angle_deg",
 }
+# the tables a scene file takes; a sweep grid takes these and GRID_ONLY_TABLES
 TABLES = ("radar", "beam", "clutter", "leakage", "target")
+GRID_ONLY_TABLES = ("sweep", "simulator", "scene")
+# [radar]: RadarConfig's fields and the rotor's speed, which sets frame_period_s
+DERIVED_RADAR_KEYS = ("rotor_deg_per_s",)
+RADAR_KEYS = (*cfgmod.field_names(), *DERIVED_RADAR_KEYS)
+BEAM_KEYS = tuple(f.name for f in dataclasses.fields(GaussianBeam))
+# [clutter]: `enabled` (true: the default clutter, false: none) and Clutter's fields
+CLUTTER_KEYS = ("enabled", *(f.name for f in dataclasses.fields(Clutter)))
+LEAKAGE_KEYS = tuple(f.name for f in dataclasses.fields(Leakage))
+# a grid's kind = "map": a target as the map sees it (slant range; rotsim.expected.MapTargets)
+MAP_KIND = "map"
+MAP_TARGET_KEYS = (
+    "kind",
+    "name",
+    "range_m",
+    "angle_deg",
+    "rcs_dbsm",
+    "range_extent_m",
+    "angle_extent_deg",
+)
 
 
 class SceneError(ValueError):
@@ -87,6 +109,11 @@ def _target(where: str, entry: Any) -> tuple[str | None, AbstractTarget]:
             f"{where}: unknown key {unknown[0]!r}: expected one of {', '.join(sorted(TARGET_KEYS))}"
         )
     kind = entry.get("kind")
+    if kind == MAP_KIND:
+        raise SceneError(
+            f"{where}: kind = {kind!r} (a target as the map sees it) is a sweep grid's: a "
+            f"scene's kinds are {', '.join(KINDS)}"
+        )
     if kind not in KINDS:
         raise SceneError(f"{where}: kind = {kind!r}: expected one of {', '.join(KINDS)}")
     for key in ("range_m", "angle_deg"):
@@ -146,34 +173,146 @@ def _module_overrides(where: str, table: Any, cls: type, base: Any) -> Any:
         raise SceneError(f"[{where}]: {exc}") from exc
 
 
-def parse_scene(data: dict[str, Any], *, source: str, radar: Radar | None = None) -> Scene:
-    """Build a :class:`Scene` from a parsed TOML document."""
-    unknown = sorted(set(data) - set(TABLES))
-    if unknown:
-        raise SceneError(
-            f"{source}: unknown table {unknown[0]!r}: expected one of {', '.join(TABLES)}"
+def radar_config(table: dict[str, Any], base: cfgmod.RadarConfig | None = None):
+    """The configuration of a ``[radar]`` table: RadarConfig's fields over ``base`` (Table 1
+    by default), and ``rotor_deg_per_s``, the rotor's speed, which sets the frame period: the
+    rotor sweeps ``fov_deg`` in ``frames`` frame periods.
+
+    Parameters
+    ----------
+    table : dict
+        Field name -> value, as in a scene's ``[radar]`` table.
+    base : RadarConfig, optional
+        The configuration the table overrides.
+
+    Returns
+    -------
+    RadarConfig
+
+    Raises
+    ------
+    ConfigError
+        For an unknown key, a value of the wrong type or out of range, or ``rotor_deg_per_s``
+        given with ``frame_period_s``.
+
+    Examples
+    --------
+    >>> cfg = radar_config({"frames": 400, "fov_deg": 180.0, "rotor_deg_per_s": 9.0})
+    >>> round(float(cfg.frame_period_s), 6)
+    0.05
+    """
+    over = dict(table)
+    speed = over.pop("rotor_deg_per_s", None)
+    if speed is not None and "frame_period_s" in over:
+        raise ConfigError(
+            "rotor_deg_per_s and frame_period_s both given: the rotor's speed sets the frame "
+            "period, give one of them"
         )
+    for key in over:
+        if key not in RADAR_KEYS:
+            raise ConfigError(
+                f"unknown radar field {key!r}: expected one of {', '.join(RADAR_KEYS)}"
+            )
+    cfg = cfgmod.from_dict(over, base=base)
+    if speed is not None:
+        if isinstance(speed, bool) or not isinstance(speed, int | float) or not speed > 0:
+            raise ConfigError(f"rotor_deg_per_s = {speed!r}: expected a number > 0 (deg/s)")
+        cfg = cfgmod.replace(cfg, frame_period_s=float(cfg.fov_deg) / cfg.frames / speed)
+    return cfg
+
+
+def _clutter(table: Any, base: Clutter) -> Clutter:
+    if not isinstance(table, dict):
+        raise SceneError(f"[clutter] must be a table; got {table!r}")
+    fields = dict(table)
+    enabled = fields.pop("enabled", None)
+    if enabled is None:
+        return _module_overrides("clutter", fields, Clutter, base)
+    if not isinstance(enabled, bool):
+        raise SceneError(f"[clutter]: enabled must be true or false; got {enabled!r}")
+    if not enabled:
+        if fields:
+            raise SceneError(
+                f"[clutter]: enabled = false takes no other key; got {', '.join(sorted(fields))}"
+            )
+        return no_clutter()
+    return _module_overrides("clutter", fields, Clutter, Clutter())
+
+
+def radar_from_tables(tables: dict[str, Any], radar: Radar | None = None) -> Radar:
+    """The radar of a file's ``[radar]``, ``[beam]``, ``[clutter]`` and ``[leakage]`` tables
+    (those given), over ``radar``'s (the default radar when None). A scene file and a grid's
+    point build their radar with it, so the tables mean the same in both.
+
+    Parameters
+    ----------
+    tables : dict
+        Table name -> table (key -> value); other tables are left to the caller.
+    radar : Radar, optional
+        What the tables override; its noise and chirp blocks are kept.
+
+    Returns
+    -------
+    Radar
+
+    Raises
+    ------
+    SceneError
+        Naming the table, the key and what was expected.
+
+    Examples
+    --------
+    >>> r = radar_from_tables({"radar": {"frames": 400}, "clutter": {"enabled": False}})
+    >>> r.config.frames, int(r.clutter.bright)
+    (400, 0)
+    """
     radar = Radar() if radar is None else radar
     cfg = radar.config
-    if "radar" in data:
+    if "radar" in tables:
+        if not isinstance(tables["radar"], dict):
+            raise SceneError(f"[radar] must be a table; got {tables['radar']!r}")
         try:
-            cfg = cfgmod.from_dict(data["radar"], base=cfg)
+            cfg = radar_config(tables["radar"], base=cfg)
         except ConfigError as exc:
-            raise SceneError(f"{source}: [radar]: {exc}") from exc
+            raise SceneError(f"[radar]: {exc}") from exc
     beam = radar.beam
-    if "beam" in data:
+    if "beam" in tables:
         base = beam if isinstance(beam, GaussianBeam) else default_beam()
-        beam = _module_overrides("beam", data["beam"], GaussianBeam, base)
-    clutter = (
-        _module_overrides("clutter", data["clutter"], Clutter, radar.clutter)
-        if "clutter" in data
-        else radar.clutter
-    )
+        beam = _module_overrides("beam", tables["beam"], GaussianBeam, base)
+    clutter = _clutter(tables["clutter"], radar.clutter) if "clutter" in tables else radar.clutter
     leakage = (
-        _module_overrides("leakage", data["leakage"], Leakage, radar.leakage)
-        if "leakage" in data
+        _module_overrides("leakage", tables["leakage"], Leakage, radar.leakage)
+        if "leakage" in tables
         else radar.leakage
     )
+    return Radar(
+        config=cfg,
+        beam=beam,
+        leakage=leakage,
+        noise=radar.noise,
+        clutter=clutter,
+        blocks=radar.blocks,
+    )
+
+
+def parse_scene(data: dict[str, Any], *, source: str, radar: Radar | None = None) -> Scene:
+    """Build a :class:`Scene` from a parsed TOML document (the schema: ``docs/files.md``)."""
+    for table in data:
+        if table in TABLES:
+            continue
+        if table in GRID_ONLY_TABLES:
+            raise SceneError(
+                f"{source}: [{table}] is a sweep grid's table, not a scene's: a scene takes "
+                f"{', '.join(TABLES)}"
+            )
+        hint = " (the targets are [[target]] tables)" if table == "targets" else ""
+        raise SceneError(
+            f"{source}: unknown table {table!r}{hint}: expected one of {', '.join(TABLES)}"
+        )
+    try:
+        radar = radar_from_tables(data, radar)
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from exc
     entries = data.get("target", [])
     if not isinstance(entries, list) or not entries:
         raise SceneError(f"{source}: a scene needs at least one [[target]] table")
@@ -182,14 +321,6 @@ def parse_scene(data: dict[str, Any], *, source: str, radar: Radar | None = None
         name, target = _target(f"{source}: target {i + 1}", entry)
         names.append(name or f"{target.kind}-{i + 1}")
         targets.append(target)
-    radar = Radar(
-        config=cfg,
-        beam=beam,
-        leakage=leakage,
-        noise=radar.noise,
-        clutter=clutter,
-        blocks=radar.blocks,
-    )
     return Scene(targets=tuple(targets), names=tuple(names), radar=radar, source=source)
 
 

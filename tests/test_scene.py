@@ -57,6 +57,26 @@ def _scene(text: str, tmp_path):
             "frames must be an integer >= 1",
         ),
         ("[weather]\nrain = 1\n", "unknown table 'weather'"),
+        ("[sweep]\nseeds = 2\n", "[sweep] is a sweep grid's table, not a scene's"),
+        (
+            '[[targets]]\nkind = "point"\nrange_m = 5\nangle_deg = 0\n',
+            "unknown table 'targets' (the targets are [[target]] tables)",
+        ),
+        ('[[target]]\nkind = "map"\nrange_m = 5\nangle_deg = 0\n', "is a sweep grid's"),
+        (
+            '[radar]\nrotor = 1\n[[target]]\nkind = "point"\nrange_m = 5\nangle_deg = 0\n',
+            "expected one of samples",
+        ),
+        (
+            "[radar]\nrotor_deg_per_s = 45.0\nframe_period_s = 0.01\n"
+            '[[target]]\nkind = "point"\nrange_m = 5\nangle_deg = 0\n',
+            "give one of them",
+        ),
+        (
+            "[clutter]\nenabled = false\nbright = 3\n"
+            '[[target]]\nkind = "point"\nrange_m = 5\nangle_deg = 0\n',
+            "enabled = false takes no other key; got bright",
+        ),
         ("[radar]\nframes = 10\n", "at least one [[target]]"),
         ("this is = not toml [", "not valid TOML"),
     ],
@@ -115,3 +135,19 @@ def test_measurable_angle_of_an_edge_target_stays_near_zero(tmp_path):
         '[[target]]\nkind = "car"\nrange_m = 15\nangle_deg = 180\nheading_deg = 90\n', tmp_path
     )
     assert abs(truth(scene).measurable_angle_deg[0] - 180.0) < 1.0
+
+
+def test_the_rotor_speed_and_clutter_switch_of_a_scene(tmp_path):
+    """[radar] rotor_deg_per_s sets the frame period as in a grid (the FoV in frames periods);
+    [clutter] enabled = false switches the clutter off, enabled = true gives the default's."""
+    point = '[[target]]\nkind = "point"\nrange_m = 5\nangle_deg = 0\n'
+    scene = _scene(
+        "[radar]\nframes = 400\nfov_deg = 180.0\nrotor_deg_per_s = 9.0\n"
+        "[clutter]\nenabled = false\n" + point,
+        tmp_path,
+    )
+    assert float(scene.radar.config.frame_period_s) == pytest.approx(180.0 / 400 / 9.0)
+    assert int(scene.radar.clutter.bright) == 0
+    assert float(scene.radar.clutter.sigma0_db) == -np.inf
+    scene = _scene("[clutter]\nenabled = true\nsigma0_db = -30.0\n" + point, tmp_path)
+    assert float(scene.radar.clutter.sigma0_db) == -30.0 and int(scene.radar.clutter.bright) == 24

@@ -25,16 +25,20 @@ TINY = """
 seeds = 6
 estimators = ["cfar"]
 
-[config]
+[radar]
 frames = 48
 fov_deg = 30.0
 chirps = 8
 
-[[targets]]
+[[target]]
+kind = "map"
 range_m = 9.1
 angle_deg = 15.0
 rcs_dbsm = [0.0, 10.0]
 """
+
+
+MAP_T = {"kind": "map", "range_m": 9, "angle_deg": 1}  # a grid's smallest target
 
 
 def _grid(tmp_path: Path, text: str = TINY, name: str = "grid.toml") -> Path:
@@ -70,9 +74,9 @@ def test_grid_values_ranges_and_axes():
     g = sweep.parse_grid(
         {
             "sweep": {"seeds": [3, 1], "estimators": "fit"},
-            "config": {"frames": {"start": 100, "stop": 400, "step": 100}, "fov_deg": 90},
-            "radar": {"hpbw_az_deg": {"start": 8.0, "stop": 16.0, "num": 3}},
-            "targets": [{"range_m": 9.1, "angle_deg": [10.0, 20.0]}],
+            "radar": {"frames": {"start": 100, "stop": 400, "step": 100}, "fov_deg": 90},
+            "beam": {"hpbw_az_deg": {"start": 8.0, "stop": 16.0, "num": 3}},
+            "target": [{"kind": "map", "range_m": 9.1, "angle_deg": [10.0, 20.0]}],
         }
     )
     assert g.axes == {
@@ -90,9 +94,9 @@ def test_grid_values_ranges_and_axes():
     again = sweep.parse_grid(
         {
             "sweep": {"seeds": [1], "estimators": ["fit"]},
-            "config": {"frames": 100, "fov_deg": 90.0},
-            "radar": {"hpbw_az_deg": 8.0},
-            "targets": [{"range_m": 9.1, "angle_deg": 10.0}],
+            "radar": {"frames": 100, "fov_deg": 90.0},
+            "beam": {"hpbw_az_deg": 8.0},
+            "target": [{"kind": "map", "range_m": 9.1, "angle_deg": 10.0}],
         }
     ).points()[0]
     assert again.key == points[0].key
@@ -114,20 +118,20 @@ def jax_key_data(k):
     [
         ({"sweeps": {}}, "unknown key 'sweeps'"),
         ({"sweep": {"seed": 2}}, "unknown key 'sweep.seed'"),
-        ({"config": {"frame": 10}, "targets": [{"range_m": 1, "angle_deg": 1}]}, "'config.frame'"),
-        ({"targets": [{"range_m": 9.0, "angle": 1.0}]}, r"'targets\[0\].angle'"),
-        ({"targets": [{"range_m": 9.0}]}, r"targets\[0\] has no angle_deg"),
+        ({"radar": {"frame": 10}, "target": [MAP_T]}, "'radar.frame'"),
+        ({"target": [{"kind": "map", "range_m": 9.0, "angle": 1.0}]}, r"'target\[0\].angle'"),
+        ({"target": [{"kind": "map", "range_m": 9.0}]}, r"target\[0\] has no angle_deg"),
         ({"sweep": {"estimators": ["cnn"]}}, "sweep.estimators has 'cnn'"),
         ({"sweep": {"mode": "db"}}, "sweep.mode is 'db'"),
         ({"sweep": {"seeds": 0}}, "sweep.seeds is 0"),
-        ({"config": {"frames": 10.5}}, r"config.frames has 10.5, expected an integer"),
-        ({"config": {"fov_deg": True}}, "config.fov_deg has True, expected a number"),
-        ({"config": {"fov_deg": {"start": 1, "stop": 5}}}, "a range is"),
-        ({"config": {"fov_deg": {"start": 5, "stop": 1, "step": 1}}}, "step is 1"),
-        ({"config": {"fov_deg": []}}, "config.fov_deg is an empty list"),
-        ({"targets": [{"range_m": 9, "angle_deg": 1}], "scene": {"scenes": ["a"]}}, "both"),
+        ({"radar": {"frames": 10.5}}, r"radar.frames has 10.5, expected an integer"),
+        ({"radar": {"fov_deg": True}}, "radar.fov_deg has True, expected a number"),
+        ({"radar": {"fov_deg": {"start": 1, "stop": 5}}}, "a range is"),
+        ({"radar": {"fov_deg": {"start": 5, "stop": 1, "step": 1}}}, "step is 1"),
+        ({"radar": {"fov_deg": []}}, "radar.fov_deg is an empty list"),
+        ({"target": [MAP_T], "scene": {"scenes": ["a"]}}, "both"),
         ({"sweep": {}}, "no targets"),
-        ({"radar": {"speckle": 1}, "targets": [{"range_m": 9, "angle_deg": 1}]}, "speckle has 1"),
+        ({"simulator": {"speckle": 1}, "target": [MAP_T]}, "speckle has 1"),
     ],
 )
 def test_a_bad_grid_key_or_value_is_an_error_naming_it(grid, message):
@@ -164,7 +168,7 @@ def test_the_cli_runs_a_grid_and_names_a_bad_key(local_run, tmp_path, capsys):
     assert "12 points: 0 computed, 12 reused, 0 missing, 0 failed" in capsys.readouterr().out
     bad = _grid(tmp_path, TINY.replace("fov_deg = 30.0", "fov = 30.0"), "bad.toml")
     assert main(["sweep", "--grid", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
-    assert "unknown key 'config.fov'" in capsys.readouterr().err
+    assert "unknown key 'radar.fov'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # nothing written for a bad grid
 
 
@@ -338,16 +342,16 @@ def test_the_fit_records_result_codes_and_intervals(tmp_path):
 
 
 def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
-    """radar.speckle = [false, true]: two points with their own keys; the speckled point's map is
-    the map-domain draw with speckle for its key (two targets 1 deg apart at one range, whose
-    scatterers then interfere), not the power sum's; --exact refuses speckle = false."""
+    """simulator.speckle = [false, true]: two points with their own keys; the speckled point's
+    map is the map-domain draw with speckle for its key (two targets 1 deg apart at one range,
+    whose scatterers then interfere), not the power sum's; --exact refuses speckle = false."""
     from rotsim import mapsim
 
     text = (
         TINY.replace("seeds = 6", "seeds = 1")
-        .replace("chirps = 8", "chirps = 8\n\n[radar]\nspeckle = [false, true]")
+        .replace("chirps = 8", "chirps = 8\n\n[simulator]\nspeckle = [false, true]")
         .replace("rcs_dbsm = [0.0, 10.0]", "rcs_dbsm = 10.0")
-        + "\n[[targets]]\nrange_m = 9.1\nangle_deg = 16.0\nrcs_dbsm = 10.0\n"
+        + '\n[[target]]\nkind = "map"\nrange_m = 9.1\nangle_deg = 16.0\nrcs_dbsm = 10.0\n'
     )
     g = sweep.load_grid(_grid(tmp_path, text))
     off, on = g.points()
@@ -360,7 +364,7 @@ def test_speckle_is_an_axis_that_reaches_the_map_domain_draw(tmp_path):
     for flag in (True, False):
         ref = mapsim.simulate_map(s.radar, s.source, on.random_key(), speckle=flag)
         assert np.array_equal(drawn, ref.intensity.values) == flag
-    with pytest.raises(sweep.GridError, match="radar.speckle = false needs the map domain"):
+    with pytest.raises(sweep.GridError, match="simulator.speckle = false needs the map domain"):
         sweep._setting(g.points(exact=True)[0])
 
 
@@ -372,3 +376,185 @@ def test_a_partial_file_left_by_a_killed_write_is_not_a_point(tmp_path):
     pd.DataFrame({"x": [1.0]}).to_parquet(folder / "k1.parquet")
     (folder / ".k2.a1b2c3.parquet").write_bytes(b"PAR1")
     assert sweep._done(folder) == {"k1"}
+
+
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        ({"config": {"frames": 400}, "target": [MAP_T]}, r"\[config\] is \[radar\]"),
+        (
+            {"targets": [{"range_m": 9, "angle_deg": 1}]},
+            r'\[\[targets\]\] is \[\[target\]\] \(kind = "map" for a target as the map sees it\)',
+        ),
+        (
+            {"radar": {"hpbw_az_deg": 8.0}, "target": [MAP_T]},
+            r"hpbw_az_deg is \[beam\] hpbw_az_deg",
+        ),
+        (
+            {"radar": {"hpbw_el_deg": 8.0}, "target": [MAP_T]},
+            r"hpbw_el_deg is \[beam\] hpbw_el_deg",
+        ),
+        ({"radar": {"clutter": True}, "target": [MAP_T]}, r"clutter is \[clutter\] enabled"),
+        ({"radar": {"speckle": True}, "target": [MAP_T]}, r"speckle is \[simulator\] speckle"),
+    ],
+)
+def test_the_earlier_grid_names_are_errors_naming_the_new_ones(grid, message):
+    """A grid written for the earlier schema is refused, not read another way: [config] and
+    [[targets]] are renamed, and [radar] holds only what a scene's [radar] holds."""
+    with pytest.raises(sweep.GridError, match=message):
+        sweep.parse_grid(grid)
+
+
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        ({"weather": {}, "target": [MAP_T]}, "unknown key 'weather': expected one of sweep, radar"),
+        ({"beam": {"hpbw": 8.0}, "target": [MAP_T]}, "'beam.hpbw': expected one of hpbw_az_deg"),
+        (
+            {"clutter": {"sigma0": -20.0}, "target": [MAP_T]},
+            "'clutter.sigma0': expected one of enabled",
+        ),
+        (
+            {"leakage": {"power": -30.0}, "target": [MAP_T]},
+            "'leakage.power': expected one of power_dbm",
+        ),
+        (
+            {"simulator": {"glint": True}, "target": [MAP_T]},
+            "'simulator.glint': expected one of speckle",
+        ),
+        ({"target": [{**MAP_T, "height_m": 1.0}]}, r"'target\[0\].height_m': expected one of kind"),
+        ({"target": [{**MAP_T, "kind": "person", "colour": 1}]}, r"'target\[0\].colour'"),
+        (
+            {"target": [{"range_m": 9, "angle_deg": 1}]},
+            r"target\[0\] has no kind: expected one of map",
+        ),
+        ({"target": [{**MAP_T, "kind": "tank"}]}, r"target\[0\].kind has 'tank'"),
+        ({"target": [MAP_T, {**MAP_T, "kind": "person"}]}, 'mixes kind = "map"'),
+        ({"target": [{**MAP_T, "kind": ["map", "point"]}]}, "cannot be an axis"),
+        (
+            {"target": [{**MAP_T, "kind": "drone", "velocity_mps": [0.5, 0.0, 0.0]}]},
+            r"ambiguous in a grid.*\[\[vx, vy, vz\]\]",
+        ),
+        (
+            {"target": [{**MAP_T, "kind": "point", "measurable_range_m": 9.0}]},
+            "an output of rotsim simulate",
+        ),
+        (
+            {"radar": {"rotor_deg_per_s": 45.0, "frame_period_s": 0.04}, "target": [MAP_T]},
+            "give one of them",
+        ),
+        ({"clutter": {"enabled": False, "sigma0_db": -20.0}, "target": [MAP_T]}, "no other"),
+        ({"clutter": {"enabled": 1}, "target": [MAP_T]}, "clutter.enabled has 1"),
+    ],
+)
+def test_an_unknown_table_or_key_is_an_error_naming_it_and_the_allowed_ones(grid, message):
+    with pytest.raises(sweep.GridError, match=message):
+        sweep.parse_grid(grid)
+
+
+def test_clutter_in_the_map_domain_is_refused():
+    """[clutter] reaches the IF simulator only: the map domain refuses it, not ignores it."""
+    for clutter in ({"enabled": True}, {"sigma0_db": -25.0}):
+        g = sweep.parse_grid({"clutter": clutter, "target": [MAP_T]})
+        with pytest.raises(sweep.GridError, match="needs the IF simulator"):
+            sweep._setting(g.points()[0])
+    radar = sweep._radar(
+        sweep.parse_grid({"clutter": {"sigma0_db": -25.0}, "target": [MAP_T]}).fixed
+    )
+    assert float(radar.clutter.sigma0_db) == -25.0
+
+
+# a user's scene file: its tables pasted into a grid make a grid (a key turned into a list)
+SCENE = """
+[radar]
+frames = 48
+fov_deg = 30.0
+chirps = 8
+
+[beam]
+hpbw_az_deg = 25.0
+
+[leakage]
+power_dbm = -30.0
+
+[[target]]
+kind = "point"
+name = "pole"
+range_m = 9.1
+angle_deg = 15.0
+rcs_dbsm = 10.0
+"""
+
+
+def test_a_scenes_tables_pasted_into_a_grid_load_and_run(tmp_path):
+    """The scene's [radar], [beam], [leakage] and [[target]] mean in a grid what they mean in
+    the scene: the grid's target at 9.1 m has the scene's measurable truth, and both points
+    run (map domain, one seed, CFAR) and find their target."""
+    from rotsim import pipeline
+    from rotsim.scene import load_scene
+
+    scene_file = _grid(tmp_path, SCENE, "scene.toml")
+    scene = load_scene(str(scene_file))
+    text = '[sweep]\nseeds = 1\nestimators = ["cfar"]\n' + SCENE.replace(
+        "range_m = 9.1", "range_m = [7.0, 9.1]"
+    )
+    g = sweep.load_grid(_grid(tmp_path, text))
+    assert g.axes == {"target.0.range_m": [7.0, 9.1]}
+    assert g.fixed["config.frames"] == 48 and g.fixed["radar.hpbw_az_deg"] == 25.0
+    assert g.fixed["target.0.kind"] == "point" and g.fixed["leakage.power_dbm"] == -30.0
+    info = sweep.run(g, tmp_path / "out", progress=False)
+    assert info["computed"] == 2 and info["failed"] == 0
+    table = _table(tmp_path / "out")
+    assert (table["status"] == "ok").all(), table["error"].tolist()
+    assert list(table["target"]) == ["pole", "pole"] and table["matched"].all()
+    at = table[table["target.0.range_m"] == 9.1]
+    truth = pipeline.truth(scene)
+    assert at["true_range_m"].iloc[0] == pytest.approx(float(truth.measurable_range_m[0]))
+    assert at["true_angle_deg"].iloc[0] == pytest.approx(float(truth.measurable_angle_deg[0]))
+
+
+def _doc_sections() -> dict[str, str]:
+    """docs/files.md's sections by their heading's table name (`[radar]`, `[[target]]`, ...)."""
+    import re
+
+    text = (Path(__file__).parents[1] / "docs" / "files.md").read_text()
+    parts = re.split(r"^## ", text, flags=re.M)
+    out = {}
+    for part in parts[1:]:
+        head, _, body = part.partition("\n")
+        m = re.match(r"`\[+(\w+)\]+`", head)
+        out[m.group(1) if m else head.strip()] = body
+    return out
+
+
+def test_the_files_page_documents_every_key_and_its_examples_load(tmp_path):
+    """docs/files.md lists each table's keys as the parsers take them, and its example scene
+    loads as a scene and its grid, made from it, as a grid with the person's range an axis."""
+    import re
+
+    from rotsim import scene as scenemod
+
+    sections = _doc_sections()
+
+    def keys(table: str) -> set[str]:
+        rows = re.findall(r"^\| `([^`]+)`(?:, `([^`]+)`)? \|", sections[table], flags=re.M)
+        return {k for row in rows for k in row if k}
+
+    assert keys("radar") == set(scenemod.RADAR_KEYS)
+    assert keys("beam") == set(scenemod.BEAM_KEYS)
+    assert keys("clutter") == set(scenemod.CLUTTER_KEYS)
+    assert keys("leakage") == set(scenemod.LEAKAGE_KEYS)
+    assert keys("target") == set(scenemod.TARGET_KEYS) | set(scenemod.MAP_TARGET_KEYS)
+    assert keys("sweep") == set(sweep.SWEEP_KEYS)
+    assert keys("simulator") == set(sweep.SIMULATOR_KEYS)
+    assert keys("scene") == {"scenes"}
+    scene_text, grid_text = re.findall(r"```toml\n(.*?)```", sections["An example"], flags=re.S)
+    scene = scenemod.load_scene(str(_grid(tmp_path, scene_text, "street.toml")))
+    assert scene.names == ("walker", "car-2") and scene.radar.config.frames == 400
+    g = sweep.load_grid(_grid(tmp_path, grid_text, "street_grid.toml"))
+    assert g.axes == {"target.0.range_m": [5.0, 7.5, 10.0, 12.5, 15.0]}
+    assert len(g.points()) == 5 * 4
+    # the grid is the scene's tables and a [sweep] table, the range turned into an axis
+    assert scene_text in grid_text.replace(
+        "range_m = {start = 5.0, stop = 15.0, step = 2.5}", "range_m = 9.0"
+    ).replace('[sweep]\nseeds = 4\nestimators = ["morph", "fit"]\n\n', "")

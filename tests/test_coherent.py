@@ -13,6 +13,7 @@ import jax
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import SECTOR_CFG, profile_map, sector_radar
 
 from estimators import coherent, crb, focus
 from rotsim import echoes, maps, signal
@@ -20,19 +21,15 @@ from rotsim.config import RadarConfig
 from rotsim.targets import Car, PointTarget, scene_scatterers
 
 # the focus tests' sweep: 60 deg at the paper's 0.225 deg per frame, 16 chirps a frame
-CFG = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, chirps=16)
-RADAR = signal.with_config(signal.Radar(), CFG)
+CFG = SECTOR_CFG
+RADAR = sector_radar()
 
 
 def sweep_map(targets, key, *, empty=False, noise_tag=7):
     """A sweep of the targets; ``empty``: the same site (its clutter) without them, with
     fresh noise from ``fold_in(key, noise_tag)``."""
-    scat = scene_scatterers(targets)
-    if empty:
-        scat = signal.silenced(scat)
     noise = jax.random.fold_in(key, noise_tag) if empty else None
-    chunks = signal.simulate(RADAR, scat, key, noise_key=noise)
-    return maps.range_angle_map(chunks, CFG, profiles=True)
+    return profile_map(RADAR, targets, key, noise_key=noise, empty=empty)
 
 
 def test_threshold_is_the_gamma_tail():

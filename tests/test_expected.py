@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import no_clutter_radar
 
 from rotsim import config as rcfg
 from rotsim import expected, maps, signal
@@ -198,7 +199,7 @@ def test_map_targets_shapes_are_checked():
 def test_expected_map_agrees_with_the_mean_of_noisy_simulations(mode):
     """Chi-square of the mean of 6 seeded sweeps about the model, over every map pixel."""
     cfg = RadarConfig(frames=40, fov_deg=20.0, chirps=32)
-    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+    radar = no_clutter_radar(cfg)
     # at antenna height: the map's slant range is then ground range minus the arm
     truth = PointTarget(10.05 + float(cfg.arm_m), 10.0, height_m=float(cfg.height_m), rcs_dbsm=0)
     scat = scene_scatterers([truth])
@@ -235,7 +236,7 @@ def test_expected_map_agrees_with_the_mean_of_noisy_simulations(mode):
 
 def test_gradient_matches_finite_differences_in_float64(x64):
     cfg = RadarConfig(frames=30, fov_deg=30.0, chirps=16)
-    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+    radar = no_clutter_radar(cfg)
 
     def loss(p):
         t = expected.MapTargets(
@@ -260,7 +261,7 @@ def test_gradient_matches_finite_differences_in_float64(x64):
 
 
 def test_leakage_field_is_the_fft_of_the_simulators_leakage_tone():
-    radar = signal.Radar(clutter=signal.no_clutter())
+    radar = no_clutter_radar()
     bins = jnp.arange(radar.config.samples)
     fft = np.fft.fft(np.asarray(signal._leakage_if(radar)))
     field = np.asarray(expected.leakage_field(radar, "rect", bins))
@@ -278,7 +279,7 @@ def test_leakage_cross_term_completes_the_power_sum_to_the_clean_if(angle):
     """Noise-free IF frames through numpy's FFT, mean |FFT|^2 over chirps and receivers, at a
     faint target's bins: the power sum misses by a third of the peak; with the cross term at
     the sweep's drawn phase the model holds it to 1%, and on every receiver with its beat."""
-    radar = signal.Radar(clutter=signal.no_clutter())
+    radar = no_clutter_radar()
     cfg = radar.config
     tg = expected.MapTargets(range_m=9.0, angle_deg=angle, rcs_dbsm=-8.0)
     scat = expected.scatterers(cfg, tg)

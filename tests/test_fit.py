@@ -8,48 +8,17 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import FIT_CFG as CFG
+from helpers import FIT_TRUTH as TRUTH
+from helpers import model_map, no_clutter_radar, to_labels
 
 from estimators import fit
 from rotsim import config, expected, mapsim
 from rotsim.config import RadarConfig
 from rotsim.signal import Radar
 
-CFG = RadarConfig(frames=160, fov_deg=72.0, chirps=16)
-# slant range (m), azimuth (deg), RCS (dBsm), one at the sweep's 0-degree edge; ranges 0.3-0.5
-# bin off a whole bin: on a bin (8.0 m is 40.96 bins) a rectangular-window map's mean changes
-# only to second order with range, the misfit is flat there and the Gauss-Newton covariance
-# understates the error (seen: 5.4 sigma at 9.0 m, 46.08 bins)
-TRUTH = np.array(
-    [
-        [8.1, 15.0, -5.0],
-        [12.2, 40.0, 0.0],
-        [6.5, 60.0, -5.0],
-        [9.1, 0.0, 0.0],
-    ]
-)
 # starts off by up to 0.3 m and 5 deg, in every direction: the region the fit must converge from
 OFFSETS = np.array([[0.3, 5.0], [-0.3, -5.0], [0.2, -4.0], [-0.25, 5.0]])
-
-
-def model_map(seed: int) -> tuple:
-    """Four receivers' reference maps: the expected map plus Gaussian noise of its variance."""
-    radar = Radar(config=CFG)
-    targets = expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2])
-    return expected.sample_map(radar, targets, jax.random.key(seed)), radar
-
-
-def to_labels(ds, phys):
-    """Physical (slant range, azimuth) to the map's own axis labels, as a detector reports."""
-    pr, pa = expected.physical_axes(CFG, "reference")
-    b = np.interp(phys[:, 0], pr, np.arange(pr.size))
-    f = np.interp(phys[:, 1], pa, np.arange(pa.size))
-    return np.stack(
-        [
-            np.interp(b, np.arange(pr.size), ds["range_m"].values),
-            np.interp(f, np.arange(pa.size), ds["angle_deg"].values),
-        ],
-        axis=1,
-    )
 
 
 def test_fit_recovers_a_known_scene_from_starts_off_by_03_m_and_5_deg():
@@ -508,7 +477,7 @@ def test_if_simulated_edge_targets_fit_within_a_degree_with_the_leakage_cross_te
     from rotsim import maps, signal
     from rotsim.targets import PointTarget, scene_scatterers
 
-    radar = Radar(clutter=signal.no_clutter())
+    radar = no_clutter_radar()
     for seed in (0, 2):
         scat = scene_scatterers([PointTarget(9.0, 0.0, rcs_dbsm=-8.0, height_m=1.0)])
         sweep = signal.simulate(radar, scat, jax.random.key(seed))
@@ -529,9 +498,8 @@ def test_coherent_edge_targets_are_restarted_from_the_sweeps_end():
     second minimum 7-9 deg inward, where the detectors start it. Without the restart from the
     sweep's end the 180 deg targets ended at 172.8 and 171.1 deg; with it, within a degree."""
     from experiments.edges import edge_map
-    from rotsim import signal
 
-    radar = Radar(clutter=signal.no_clutter())
+    radar = no_clutter_radar()
     truth = expected.MapTargets(range_m=[9.1, 9.1], angle_deg=[0.0, 180.0], rcs_dbsm=[-8.1, -8.1])
     for seed in (0, 3):
         key = jax.random.fold_in(jax.random.fold_in(jax.random.key(0), seed), 0)

@@ -11,26 +11,18 @@ import jax
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import SECTOR_CFG, sector_radar
+from helpers import profile_map as sweep_map
 
 from estimators import focus
 from rotsim import config as cfgmod
-from rotsim import echoes, maps, signal
-from rotsim.config import RadarConfig
+from rotsim import echoes, signal
 from rotsim.dataset import load_map, profiles, save_map
 from rotsim.targets import Drone, PointTarget, scene_scatterers
 
-# a 60-deg sweep at the paper's angular step (0.225 deg per frame) and 16 chirps a frame
-CFG = RadarConfig(start_deg=60.0, fov_deg=60.0, frames=267, chirps=16)
-RADAR = signal.with_config(signal.Radar(), CFG)
-QUIET = eqx.tree_at(lambda r: r.clutter, RADAR, signal.no_clutter())
-
-
-def sweep_map(radar, targets, key, *, noise_key=None, empty=False):
-    scat = scene_scatterers(targets)
-    if empty:
-        scat = signal.silenced(scat)
-    chunks = signal.simulate(radar, scat, key, noise_key=noise_key)
-    return maps.range_angle_map(chunks, radar.config, profiles=True)
+CFG = SECTOR_CFG
+RADAR = sector_radar()
+QUIET = sector_radar(clutter=False)
 
 
 def one(ds, r, a, **kw):

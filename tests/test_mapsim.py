@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import no_clutter_radar
 from scipy import stats
 
 from rotsim import expected, maps, mapsim, signal
@@ -20,7 +21,7 @@ SEEDS = 6
 
 
 def _if_maps(mode: str) -> np.ndarray:
-    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    radar = no_clutter_radar(CFG)
     # at antenna height: the map's slant range is then ground range minus the arm
     truth = PointTarget(10.05 + float(CFG.arm_m), 10.0, height_m=float(CFG.height_m), rcs_dbsm=0)
     scat = scene_scatterers([truth])
@@ -32,7 +33,7 @@ def _if_maps(mode: str) -> np.ndarray:
 
 
 def _domain_maps(mode: str, noise: str) -> np.ndarray:
-    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    radar = no_clutter_radar(CFG)
     t = expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0)
     return np.stack(
         [
@@ -50,7 +51,7 @@ def magnitude_maps():
 
 
 def _model(mode: str):
-    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    radar = no_clutter_radar(CFG)
     m = expected.expected_map(
         radar, expected.MapTargets(range_m=10.05, angle_deg=10.0, rcs_dbsm=0.0), mode=mode
     )
@@ -142,7 +143,7 @@ _summed = jax.jit(expected.scatterer_power, static_argnames=("mode",))
 def test_one_scatterer_has_the_same_power_coherently_as_in_power():
     """A lone point scatterer: |a W|^2 whatever its phase, so the coherent sum is the power sum
     on every receiver."""
-    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    radar = no_clutter_radar(CFG)
     scat = scene_scatterers([PointTarget(10.1, 10.0, rcs_dbsm=0.0, swerling=0)])
     gain = signal.scatterer_gains(scat, jax.random.key(3))
     coherent = np.asarray(_coherent(radar, scat, gain, mode="magnitude"))
@@ -157,7 +158,7 @@ def test_speckle_follows_the_if_simulators_glint_and_the_power_sum_does_not():
     the map-domain draw with ``speckle`` scatter about the coherent model by their noise alone
     (chi-square per strong pixel about 1), while the power sum of the same scatterers (each with
     its drawn power) is off by far more than the noise: the bodies' scatterers interfere."""
-    radar = signal.Radar(config=CFG, clutter=signal.no_clutter())
+    radar = no_clutter_radar(CFG)
     scat = scene_scatterers(
         [Person(7.0, 10.0, rcs_dbsm=12.0), Drone(7.3, 6.0, height_m=1.0, rcs_dbsm=12.0)]
     )
@@ -197,7 +198,7 @@ def test_coherent_leakage_follows_the_if_simulators_beat_and_the_power_sum_does_
     # the paper's 0.225 deg per frame and 128 chirps: how far the arm turns the echo's phase
     # over a frame's chirps sets how much of the beat is left in their mean
     cfg = RadarConfig(frames=80, fov_deg=18.0)
-    radar = signal.Radar(config=cfg, clutter=signal.no_clutter())
+    radar = no_clutter_radar(cfg)
     t = expected.MapTargets(range_m=9.0, angle_deg=0.0, rcs_dbsm=-3.0)
     scat = expected.scatterers(cfg, t)
     key = jax.random.key(2)

@@ -3,18 +3,16 @@ a fitted scene."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import FIT_TRUTH as TRUTH
+from helpers import model_map, to_labels
 
 from estimators import posterior
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_fit import TRUTH, model_map, to_labels  # noqa: E402
 
 
 def test_hdi_of_known_distributions():

@@ -16,10 +16,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import no_clutter_radar
 from jaxtyping import TypeCheckError, jaxtyped
 
 from rotsim import echoes, expected, geometry, maps, signal
-from rotsim.signal import Radar
 from rotsim.targets import Person, PointTarget, scene_scatterers
 
 
@@ -30,7 +30,7 @@ def checked(f):
 
 @pytest.fixture(scope="module")
 def scene():
-    radar = Radar(clutter=signal.no_clutter())
+    radar = no_clutter_radar()
     scat = scene_scatterers([PointTarget(6.0, 40.0), Person(9.0, 70.0)])
     return radar, scat
 

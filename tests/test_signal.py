@@ -276,11 +276,7 @@ def test_beat_frequency_beyond_sampling_rate_is_rejected():
 
 
 def test_independent_numpy_reimplementation_of_a_frame():
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import numpy_baseline as nb
+    from numpy_reference import NumpySim
 
     from rotsim.targets import Drone, Person
 
@@ -295,7 +291,7 @@ def test_independent_numpy_reimplementation_of_a_frame():
     ours = np.asarray(
         signal.simulate_frame(radar, draws, jax.random.key(4), jnp.asarray(120), False)
     )
-    theirs = nb.NumpySim(radar, draws).frame(120, noise=False, adc=False)
+    theirs = NumpySim(radar, draws).frame(120, noise=False, adc=False)
     err = np.abs(ours - theirs) / np.max(np.abs(theirs))
     assert float(err.max()) < 2e-3
 

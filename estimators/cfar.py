@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from numbers import Integral, Real
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -56,6 +56,9 @@ from skimage.measure import label
 
 from rotsim.dataset import check_map
 
+if TYPE_CHECKING:
+    from estimators.registry import Image
+
 __all__ = [
     "COLUMNS",
     "alpha_ca",
@@ -63,6 +66,7 @@ __all__ = [
     "background_subtract",
     "cfar_2d",
     "detect_cfar",
+    "detect_figure",
     "equivalent_looks",
     "group_detections",
     "to_power",
@@ -965,3 +969,22 @@ def detect_cfar(
         }
     )
     return df
+
+
+def detect_figure(image: Image, **options: Any) -> pd.DataFrame:
+    """:func:`detect_cfar` on a figure image's map (:meth:`estimators.registry.Image.to_map`,
+    the first image).
+
+    Parameters
+    ----------
+    image : estimators.registry.Image
+        The figure and its plot box's extents.
+    **options
+        As :func:`detect_cfar`'s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :func:`detect_cfar`'s table.
+    """
+    return detect_cfar(image.to_map(), **options)

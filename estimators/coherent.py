@@ -58,19 +58,20 @@ import pandas as pd
 import xarray as xr
 from scipy import special
 
-from estimators.focus import (
-    _check_positions,
-    _correlate,
-    _focus_one,
-    _frame_angles,
-    _moving,
-    _steering,
-    _sweep_grid,
+from estimators.aperture import (
+    check_positions,
+    correlate,
+    focus_one,
+    frame_angles,
+    moving,
+    steering,
+    sweep_grid,
 )
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
 from rotsim import glint as glintmod
 from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.dataset import map_radar
 from rotsim.maps import REFERENCE_ZERO
 from rotsim.signal import Radar
 
@@ -180,14 +181,12 @@ def detect_coherent(
     """
     check_options(pfa=pfa, merge_m=merge_m, max_components=max_components, min_range_m=min_range_m)
     if known is not None:
-        _check_positions(known, "known")
-    z = _moving(ds, background)
+        check_positions(known, "known")
+    z = moving(ds, background)
     if radar is None:
-        from estimators.fit import map_radar
-
         radar = map_radar(ds, None)
     cfg = radar.config
-    frame_rad = _frame_angles(ds, background)  # NaN where a frame was lost whole
+    frame_rad = frame_angles(ds, background)  # NaN where a frame was lost whole
     bin_m = np.asarray(ds["bin_m"].values, float)
     step_m = float(bin_m[1] - bin_m[0])
     nb = z.shape[2]
@@ -199,7 +198,7 @@ def detect_coherent(
             f"{_MODEL_BINS} bins on each side)"
         )
     last = nb - _MODEL_BINS  # a component needs its response's bins on both sides
-    grid = _sweep_grid(cfg, _STEP_DEG)
+    grid = sweep_grid(cfg, _STEP_DEG)
     # Bonferroni over every cell tested: the bins, their offsets and the azimuths of the grid
     # (neighbours correlate, so the bound is conservative; counting one cell per focus width
     # instead let noise through at twice pfa)
@@ -208,8 +207,8 @@ def detect_coherent(
 
     scale = np.sqrt(noise_floor(z[:, np.isfinite(frame_rad)]))
     zw = z / scale[None, None, :]  # whitened; components are subtracted from it
-    s_far = _steering(radar, frame_rad, np.radians(grid), 1e3)
-    _, corr_all, norm_far = _correlate(s_far, zw)
+    s_far = steering(radar, frame_rad, np.radians(grid), 1e3)
+    _, corr_all, norm_far = correlate(s_far, zw)
     y = corr_all / np.sqrt(norm_far)[..., None]  # (angles, rx, bins): unit noise per bin
     taps = _filters(cfg.samples)
     t = np.zeros((len(grid), nb))
@@ -227,9 +226,9 @@ def detect_coherent(
             break
         r_b = float(bin_m[ib])
         az = _refine(radar, frame_rad, zw[:, :, ib - 1 : ib + 2], float(grid[ia]), r_b)
-        s = _steering(radar, frame_rad, np.radians([az]), r_b)[0]  # (rx, frames)
+        s = steering(radar, frame_rad, np.radians([az]), r_b)[0]  # (rx, frames)
         near = slice(ib - _CLEAN_BINS, ib + _CLEAN_BINS + 1)
-        _, corr, norm = _correlate(s[None], zw[:, :, near])
+        _, corr, norm = correlate(s[None], zw[:, :, near])
         # the tone between bins, in the bins' common unit (the whitening undone about it)
         amp = corr[0] / norm[0][:, None] * (scale[near] / scale[ib])[None, :]
         delta, delta_sd, c, var = _range_fit(cfg, amp, norm[0])
@@ -237,7 +236,7 @@ def detect_coherent(
         # CLEAN: the point's response out of the profiles
         wide, response = _response(cfg.samples, s, c, delta, scale, ib)
         zw[:, :, wide] -= response
-        y[:, :, wide] = _correlate(s_far, zw[:, :, wide])[1] / np.sqrt(norm_far)[..., None]
+        y[:, :, wide] = correlate(s_far, zw[:, :, wide])[1] / np.sqrt(norm_far)[..., None]
         # the statistic of every bin whose filter reaches the bins changed
         reach = _MODEL_BINS + _CLEAN_BINS
         lo_b, hi_b = max(ib - reach, first), min(ib + reach + 1, last)
@@ -250,11 +249,11 @@ def detect_coherent(
         ib, az, value, delta, delta_sd, c, var = comps[members[0]]  # CLEAN's first
         # the focus on the profiles with every other component removed (this one put back)
         zk = zw.copy()
-        s = _steering(radar, frame_rad, np.radians([az]), float(bin_m[ib]))[0]
+        s = steering(radar, frame_rad, np.radians([az]), float(bin_m[ib]))[0]
         wide, response = _response(cfg.samples, s, c, delta, scale, ib)
         zk[:, :, wide] += response
         zk = zk * scale[None, None, :]
-        est, sd, defl, _, ok = _focus_one(
+        est, sd, defl, _, ok = focus_one(
             radar, frame_rad, zk, float(bin_m[ib]), az, step_m, 1, 2.0 * _STEP_DEG, beam_sd
         )
         rng = float(bin_m[ib]) + delta * step_m
@@ -351,7 +350,7 @@ def _matched(y: np.ndarray, taps: np.ndarray, lo: int, hi: int) -> np.ndarray:
 def _refine(radar: Radar, frame_rad: np.ndarray, zw: np.ndarray, az: float, r: float) -> float:
     """A grid azimuth refined to 0.01 deg and a parabola, with the near-field path at ``r``."""
     fine = np.arange(az - _STEP_DEG, az + _STEP_DEG + 1e-9, _FINE_DEG)
-    v = np.sum(_correlate(_steering(radar, frame_rad, np.radians(fine), r), zw)[0], axis=(1, 2))
+    v = np.sum(correlate(steering(radar, frame_rad, np.radians(fine), r), zw)[0], axis=(1, 2))
     i = int(np.argmax(v))
     if 0 < i < len(v) - 1:
         den = v[i - 1] - 2.0 * v[i] + v[i + 1]

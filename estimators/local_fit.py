@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -43,7 +44,17 @@ from estimators.posterior import hdi, run_emcee
 from estimators.refine import Z90
 from rotsim.dataset import check_map
 
-__all__ = ["LOCAL_COLUMNS", "LocalFit", "fit_local", "sample_local"]
+if TYPE_CHECKING:
+    from estimators.registry import Image
+
+__all__ = [
+    "LOCAL_COLUMNS",
+    "LocalFit",
+    "detect_fit",
+    "detect_posterior",
+    "fit_local",
+    "sample_local",
+]
 
 LOCAL_COLUMNS = [
     "range_m",
@@ -362,3 +373,67 @@ def sample_local(
         out[col] = v
     out["chain_ok"] = np.asarray(chain_ok, dtype=bool)
     return out
+
+
+def detect_fit(image: Image, *, known_count: int | None = None) -> pd.DataFrame:
+    """The local model fitted about the morphological detections of a figure image.
+
+    The morphological method (:func:`estimators.morph.detect_figure`) finds the objects; each
+    is fitted in the first image's map (:meth:`estimators.registry.Image.to_map`) by
+    :func:`fit_local`, the beam's width fixed at the default beam's HPBW.
+
+    Parameters
+    ----------
+    image : estimators.registry.Image
+        The figure(s), their plot box's extents and the colour bar's values.
+    known_count : int, optional
+        Keep this many objects (:func:`estimators.morph.detect_image`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`LOCAL_COLUMNS`; the morphological table where it found nothing.
+    """
+    ds, det = _figure_detections(image, known_count)
+    if not len(det):
+        return det
+    return fit_local(ds, det, beam_width_deg=_beam_width()).to_frame()
+
+
+def detect_posterior(image: Image, *, known_count: int | None = None) -> pd.DataFrame:
+    """:func:`detect_fit`, then each window sampled by :func:`sample_local`.
+
+    Parameters
+    ----------
+    image : estimators.registry.Image
+        The figure(s), their plot box's extents and the colour bar's values.
+    known_count : int, optional
+        Keep this many objects (:func:`estimators.morph.detect_image`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        :func:`sample_local`'s table; the morphological table where it found nothing.
+    """
+    ds, det = _figure_detections(image, known_count)
+    if not len(det):
+        return det
+    return sample_local(ds, fit_local(ds, det, beam_width_deg=_beam_width()))
+
+
+def _figure_detections(image: Image, known_count: int | None) -> tuple[xr.Dataset, pd.DataFrame]:
+    from estimators.morph import detect_figure
+
+    if image.value_range is None:
+        raise ValueError(
+            f"the local fit of {image.paths[0]!r} fits dB values: give the colour bar's bottom "
+            "and top values (value_range)"
+        )
+    ds = image.to_map()
+    return ds, detect_figure(image, known_count=known_count)
+
+
+def _beam_width() -> float:
+    from rotsim.beam import beam_fit_result
+
+    return float(beam_fit_result()["hpbw_deg"])

@@ -44,10 +44,9 @@ import xarray as xr
 from scipy import ndimage
 from scipy.signal import fftconvolve
 
-from estimators.fit import check_background, map_data, map_radar, map_window
 from rotsim import config as cfgmod
 from rotsim import expected
-from rotsim.dataset import check_map
+from rotsim.dataset import check_background, check_map, map_data, map_radar, map_window
 from rotsim.signal import Radar
 
 __all__ = ["MATCHED_COLUMNS", "detect_matched", "matched_statistic", "template"]
@@ -170,7 +169,8 @@ def matched_statistic(
     --------
     >>> import jax
     >>> from rotsim.config import RadarConfig
-    >>> from rotsim.expected import MapTargets, sample_map
+    >>> from rotsim.expected import MapTargets
+    >>> from rotsim.mapsim import sample_map
     >>> radar = Radar(config=RadarConfig(frames=200, fov_deg=90.0, chirps=16))
     >>> ds = sample_map(radar, MapTargets(range_m=12.0, angle_deg=45.0, rcs_dbsm=-10.0),
     ...                 jax.random.key(0))
@@ -270,7 +270,8 @@ def detect_matched(
     --------
     >>> import jax
     >>> from rotsim.config import RadarConfig
-    >>> from rotsim.expected import MapTargets, sample_map
+    >>> from rotsim.expected import MapTargets
+    >>> from rotsim.mapsim import sample_map
     >>> radar = Radar(config=RadarConfig(frames=200, fov_deg=90.0, chirps=16))
     >>> ds = sample_map(radar, MapTargets(range_m=12.0, angle_deg=45.0, rcs_dbsm=-10.0),
     ...                 jax.random.key(0))

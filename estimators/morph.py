@@ -134,7 +134,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from itertools import combinations
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -144,9 +144,13 @@ from skimage.filters import gaussian, threshold_otsu
 from skimage.transform import resize
 
 from rotsim.dataset import check_map
+
+if TYPE_CHECKING:
+    from estimators.registry import Image
 from rotsim.io.figure import check_extent, colormap_table, find_plot_box, read_image
 
 __all__ = [
+    "detect_figure",
     "ASSUMED_BOX_PX",
     "ASSUMED_EXTENT",
     "COLUMNS",
@@ -1355,4 +1359,28 @@ def detect_map(
         channel_rule=channel_rule,
         px_per_m=1.0 / abs(dr),
         px_per_deg=1.0 / abs(da),
+    )
+
+
+def detect_figure(image: Image, *, known_count: int | None = None, **params: Any) -> pd.DataFrame:
+    """:func:`detect_image` on an :class:`estimators.registry.Image` (every receiver's figure).
+
+    Parameters
+    ----------
+    image : estimators.registry.Image
+        The figure(s) and their plot box's extents.
+    known_count, **params
+        As :func:`detect_image`'s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :func:`detect_image`'s table.
+    """
+    return detect_image(
+        list(image.paths),
+        range_extent=image.range_extent,
+        angle_extent=image.angle_extent,
+        known_count=known_count,
+        **params,
     )

@@ -49,7 +49,9 @@ import pandas as pd
 import xarray as xr
 
 from estimators import fit as fitmod
+from estimators import likelihood
 from rotsim import config as cfgmod
+from rotsim import dataset
 from rotsim.signal import Radar
 
 __all__ = [
@@ -76,7 +78,7 @@ POSTERIOR_COLUMNS = [
     "ess",
     "chain_ok",
 ]
-RCS_PRIOR_DB = fitmod.RCS_BOX_DB
+RCS_PRIOR_DB = likelihood.RCS_BOX_DB
 # differential-evolution moves: on the fitted scenes' posteriors (range, angle, RCS and floor
 # strongly correlated) their autocorrelation time was 35 steps against 84 for emcee's default
 # stretch move (12 parameters, 26 walkers)
@@ -291,7 +293,7 @@ class PosteriorSolution:
 
 
 class _GroupPosterior(eqx.Module):
-    problem: fitmod._Problem
+    problem: likelihood.Problem
     held: jax.Array  # (G, wf, wb) signal power of the held neighbours and the leakage
     mask: jax.Array  # (G, G) whether member m is in window g's model (its neighbour list)
     win_f: jax.Array
@@ -303,11 +305,11 @@ class _GroupPosterior(eqx.Module):
 
     def __call__(self, p):
         """log posterior of one walker's parameters p (G * 4,)."""
-        q = p.reshape(-1, fitmod.PARAMS)
+        q = p.reshape(-1, likelihood.PARAMS)
         inside = jnp.all((q >= self.lo) & (q <= self.hi))
 
         def one(g):
-            own = q[:, :3].at[:, 2].set(jnp.where(self.mask[g], q[:, 2], fitmod.DEAD_RCS_DB))
+            own = q[:, :3].at[:, 2].set(jnp.where(self.mask[g], q[:, 2], likelihood.DEAD_RCS_DB))
             power = self.held[g] + self.problem.window_power(
                 own, self.win_f[g], self.win_b[g], leakage=False
             )
@@ -325,7 +327,7 @@ class _GroupPosterior(eqx.Module):
 def _held_power(problem, theta, members, win_f, win_b, win_n):
     """Per window of a group: the power of its neighbours other than the group's members (held
     at the fit) plus the leakage; scatterers add in power, so this is computed once."""
-    held = theta.at[members, 2].set(fitmod.DEAD_RCS_DB)
+    held = theta.at[members, 2].set(likelihood.DEAD_RCS_DB)
     return jax.vmap(lambda f, b, nb: problem.window_power(held[nb], f, b))(win_f, win_b, win_n)
 
 
@@ -420,7 +422,7 @@ def _coupled(fisher: np.ndarray, i: int, j: int, n: int) -> float:
     return float(max(rho[np.ix_([0, 1], [4, 5, 6])].max(), rho[np.ix_([4, 5], [0, 1, 2])].max()))
 
 
-def _groups(win: fitmod.Windows, fisher: np.ndarray | None = None) -> list[list[int]]:
+def _groups(win: likelihood.Windows, fisher: np.ndarray | None = None) -> list[list[int]]:
     """Targets whose windows overlap (and, given ``fisher``, whose parameters are correlated
     by at least :data:`COUPLING_RHO`), transitively: connected components."""
     n = win.frames.shape[0]
@@ -495,7 +497,7 @@ def sample_posterior(
         target's chain stopped at ``steps`` under 50 autocorrelation times (its intervals,
         tau and ESS are rough; NaN for a target not sampled).
     """
-    radar = fitmod.map_radar(ds, radar)
+    radar = dataset.map_radar(ds, radar)
     cfg = radar.config
     key = jax.random.key(0) if key is None else key
     n = solution.count
@@ -503,9 +505,9 @@ def sample_posterior(
         return PosteriorSolution(pd.DataFrame(columns=POSTERIOR_COLUMNS), [], [])
     if solution.windows is None:
         raise ValueError("the fit solution carries no windows: fit it with estimators.fit")
-    data, n_rx = fitmod.map_data(ds)
+    data, n_rx = dataset.map_data(ds)
     mode = solution.mode
-    problem = fitmod.make_problem(
+    problem = likelihood.make_problem(
         radar,
         mode,
         solution.window_name,
@@ -514,10 +516,10 @@ def sample_posterior(
         data.shape,
         solution.coherent,
     )
-    size = fitmod._bucket(n)
+    size = likelihood.bucket_size(n)
     params = np.concatenate(
         [
-            fitmod._pad(
+            likelihood.pad_targets(
                 np.stack([solution.range_m, solution.angle_deg, solution.rcs_dbsm], 1), size
             ),
             np.zeros((size, 1)),
@@ -527,11 +529,11 @@ def sample_posterior(
     params[:n, 3] = solution.log_floor
     real = np.arange(size) < n
     win = solution.windows
-    win_n_all = fitmod._neighbours(params, real, window_m, window_deg)
+    win_n_all = likelihood.neighbour_table(params, real, window_m, window_deg)
     theta = jnp.asarray(params[:, :3])
-    fov_lo, fov_hi = fitmod.angle_box(radar)
+    fov_lo, fov_hi = likelihood.angle_box(radar)
     dr = float(cfgmod.range_bin(cfg))
-    rows, samples = [], [np.zeros((0, fitmod.PARAMS))] * n
+    rows, samples = [], [np.zeros((0, likelihood.PARAMS))] * n
     # every window, padded: its frames, bins, neighbours and the fit's log floor
     padded = (
         jnp.asarray(params[:, 3]),
@@ -541,7 +543,7 @@ def sample_posterior(
     )
     # the fit's weights (model variance plus each window's mismatch), neighbours at the fit
     mismatch = jnp.asarray(np.concatenate([solution.mismatch_var, np.zeros(size - n)]))
-    w_fit = np.array(fitmod._all_weights(problem, theta, *padded, mismatch))
+    w_fit = np.array(likelihood.model_weights(problem, theta, *padded, mismatch))
     # each window's likelihood tempered by its residual correlation area (the fit's
     # covariance carries the same factor): A correlated pixels count as one sample
     if solution.corr_area is not None:
@@ -629,7 +631,7 @@ def sample_posterior(
             laplace=(centre, LAPLACE_INFLATE**2 * cov),
         )
         for j, t in enumerate(members):
-            s = chain.samples[:, j * fitmod.PARAMS : (j + 1) * fitmod.PARAMS]
+            s = chain.samples[:, j * likelihood.PARAMS : (j + 1) * likelihood.PARAMS]
             samples[t] = s
             r90, a90 = hdi(s[:, 0], 0.9), hdi(s[:, 1], 0.9)
             r68, a68 = hdi(s[:, 0], 0.68), hdi(s[:, 1], 0.68)
@@ -670,7 +672,7 @@ def _pad_idx(idx: np.ndarray, size: int) -> np.ndarray:
     return np.concatenate([idx, np.repeat(idx[:1], size - idx.shape[0], axis=0)])
 
 
-def _overlap(win: fitmod.Windows, members: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+def _overlap(win: likelihood.Windows, members: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """1 / sqrt(how many of the group's windows hold each pixel): overlaps count once."""
     count = np.zeros(shape)
     for t in members:

@@ -43,14 +43,26 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from estimators.fit import INTERVAL_COLUMNS, fit_map, map_radar, map_window
+from estimators import registry
+from estimators.fit import INTERVAL_COLUMNS, fit_map
 from rotsim import config as cfgmod
 from rotsim import expected
 from rotsim import glint as glintmod
-from rotsim.glint import Spread
+from rotsim.dataset import map_radar, map_window
+from rotsim.glint import PERSON, Spread
 from rotsim.signal import Radar
 
-__all__ = ["REFINED_COLUMNS", "detect_refined", "with_coherent", "with_focus"]
+__all__ = [
+    "REFINED_COLUMNS",
+    "detect_refined",
+    "refine_coherent",
+    "refine_fit",
+    "refine_focus",
+    "refine_posterior",
+    "refined_methods",
+    "with_coherent",
+    "with_focus",
+]
 
 REFINED_COLUMNS = [
     "range_m",
@@ -66,8 +78,6 @@ REFINED_COLUMNS = [
     "fit_ok",
 ]
 Z90 = 1.6448536269514722  # the standard normal's 95th percentile
-METHODS = ("fit", "posterior", "focus", "coherent")
-PHASE_METHODS = ("focus", "coherent")  # the methods that need the map's complex profiles
 PHASE_RESULT = -1  # the result code of an object detected on the phase, with no fit
 
 
@@ -85,7 +95,9 @@ def detect_refined(
     leakage: str = "power",
     coherent_options: dict | None = None,
 ) -> pd.DataFrame:
-    """Refine the detections of a map with ``method`` (:data:`METHODS`; module docstring).
+    """Refine the detections of a map with ``method`` (:func:`refined_methods`; module
+    docstring). :func:`estimators.detect` runs it with the best known defaults
+    (:func:`refine_fit` and its siblings); here ``glint`` and ``leakage`` are as given.
 
     ``corner``/``corner_path``: with the posterior, write the corner plot of detection
     ``corner`` (0-based row of the table) to ``corner_path``. ``background``: a map of the
@@ -100,15 +112,16 @@ def detect_refined(
     ``focus_ok``; coherent runs those and ``detected_by``); a map without targets gives an
     empty table.
     """
-    if method not in METHODS:
-        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
+    methods = refined_methods()
+    if method not in methods:
+        raise ValueError(f"method is {method!r}, expected one of {methods}")
     if coherent_options and method != "coherent":
         raise ValueError(f"coherent_options are for method 'coherent', not {method!r}")
     if coherent_options:
         from estimators.coherent import check_options
 
         check_options(**coherent_options)  # before the fit's minutes
-    if method in PHASE_METHODS:
+    if method in registry.names("profiles"):
         from rotsim.dataset import check_profiles
 
         check_profiles(ds)  # a map without them is refused before the fit's minutes
@@ -137,7 +150,7 @@ def detect_refined(
         },
         columns=REFINED_COLUMNS,
     )
-    if method in PHASE_METHODS:
+    if method in registry.names("profiles"):
         fitted = _with_glint(out, ds, radar, glint)
         focused = with_focus(fitted, ds, radar=radar, background=background, glint=glint)
         if method == "focus":
@@ -164,6 +177,181 @@ def detect_refined(
     out["chain_ok"] = post["chain_ok"].eq(True).to_numpy()  # NaN (not sampled): not ok
     out = out.astype({"fit_ok": bool}).reset_index(drop=True).pipe(_finite_sd)
     return _with_glint(out, ds, radar, glint)
+
+
+def refined_methods() -> tuple[str, ...]:
+    """The registry's methods this module runs (:mod:`estimators.registry`)."""
+    return tuple(
+        m.name
+        for m in registry.METHODS
+        if any(r.function.startswith(f"{__name__}:") for r in m.routes.values())
+    )
+
+
+def refine_fit(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    key: jax.Array | None = None,
+    detections: pd.DataFrame | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = PERSON,
+    leakage: str = "coherent",
+) -> pd.DataFrame:
+    """:func:`detect_refined` with ``method="fit"`` and the best known defaults.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The map.
+    radar, detections, background
+        As :func:`detect_refined`'s.
+    key : jax.Array, optional
+        Unused by the fit (it draws nothing); taken so that every refinement is called alike.
+    glint : rotsim.glint.Spread or None
+        The prior on the bodies' size (default the person's, :data:`rotsim.glint.PERSON`);
+        None: intervals of the noise alone.
+    leakage : str
+        ``coherent`` (default: echoes and the leakage's side lobe added in amplitude where they
+        beat) or ``power``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`REFINED_COLUMNS`.
+    """
+    return detect_refined(
+        ds,
+        method="fit",
+        radar=radar,
+        key=key,
+        detections=detections,
+        background=background,
+        glint=glint,
+        leakage=leakage,
+    )
+
+
+def refine_posterior(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    key: jax.Array | None = None,
+    detections: pd.DataFrame | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = PERSON,
+    leakage: str = "coherent",
+    corner: int | None = None,
+    corner_path=None,
+) -> pd.DataFrame:
+    """:func:`detect_refined` with ``method="posterior"`` and the best known defaults.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The map.
+    key : jax.Array, optional
+        The chains' key.
+    radar, detections, background, corner, corner_path
+        As :func:`detect_refined`'s.
+    glint, leakage
+        As :func:`refine_fit`'s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`REFINED_COLUMNS` and the chains' ``tau``, ``acceptance``, ``ess``, ``chain_ok``.
+    """
+    return detect_refined(
+        ds,
+        method="posterior",
+        radar=radar,
+        key=key,
+        detections=detections,
+        background=background,
+        glint=glint,
+        leakage=leakage,
+        corner=corner,
+        corner_path=corner_path,
+    )
+
+
+def refine_focus(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    key: jax.Array | None = None,
+    detections: pd.DataFrame | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = PERSON,
+    leakage: str = "coherent",
+) -> pd.DataFrame:
+    """:func:`detect_refined` with ``method="focus"`` and the best known defaults.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A map with its complex range profiles.
+    radar, key, detections, background, glint, leakage
+        As :func:`refine_fit`'s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`REFINED_COLUMNS`, ``angle_fit_deg``, ``focus_deflection`` and ``focus_ok``.
+    """
+    return detect_refined(
+        ds,
+        method="focus",
+        radar=radar,
+        key=key,
+        detections=detections,
+        background=background,
+        glint=glint,
+        leakage=leakage,
+    )
+
+
+def refine_coherent(
+    ds: xr.Dataset,
+    *,
+    radar: Radar | None = None,
+    key: jax.Array | None = None,
+    detections: pd.DataFrame | None = None,
+    background: xr.Dataset | None = None,
+    glint: Spread | None = PERSON,
+    leakage: str = "coherent",
+    pfa: float | None = None,
+    merge_m: float | None = None,
+) -> pd.DataFrame:
+    """:func:`detect_refined` with ``method="coherent"`` and the best known defaults.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A map with its complex range profiles.
+    radar, key, detections, background, glint, leakage
+        As :func:`refine_fit`'s.
+    pfa, merge_m : float, optional
+        :func:`estimators.coherent.detect_coherent`'s (its defaults where None).
+
+    Returns
+    -------
+    pandas.DataFrame
+        :func:`refine_focus`'s columns and ``detected_by``.
+    """
+    options = {k: v for k, v in (("pfa", pfa), ("merge_m", merge_m)) if v is not None}
+    return detect_refined(
+        ds,
+        method="coherent",
+        radar=radar,
+        key=key,
+        detections=detections,
+        background=background,
+        glint=glint,
+        leakage=leakage,
+        coherent_options=options,
+    )
 
 
 def _with_glint(

@@ -39,7 +39,7 @@ from estimators.morph import detect_map
 from estimators.posterior import ChainTooShortWarning
 from estimators.refine import detect_refined, with_focus
 from experiments import metrics
-from rotsim import echoes, expected, maps, signal
+from rotsim import echoes, expected, maps, mapsim, signal
 from rotsim.atomic import atomic_path
 from rotsim.signal import Radar
 from rotsim.targets import Car, Drone, Person, scene_scatterers
@@ -55,7 +55,7 @@ POINT_RCS_DBSM = -8.1  # --rcs default: the point targets' RCS
 def edge_map(radar: Radar, targets: expected.MapTargets, key: jax.Array, source: str):
     """One map of ``targets``: drawn from the expected map (``model``) or IF-simulated."""
     if source == "model":
-        return expected.sample_map(radar, targets, key)
+        return mapsim.sample_map(radar, targets, key)
     if source != "if":
         raise ValueError(f"input is {source!r}, expected one of {INPUTS}")
     return if_map(radar, expected.scatterers(radar.config, targets), key)

@@ -8,7 +8,7 @@ stop, step}``, both ends included; lists and ranges are the grid's axes)::
 
     [sweep]
     seeds = 8                       # seeds 0..7, or a list of seeds
-    estimators = ["morph", "fit"]   # of morph, cfar, fit, posterior
+    estimators = ["morph", "fit"]   # of estimators.registry's methods that read a map
     mode = "reference"              # the map's mode
 
     [config]                        # RadarConfig fields, and rotor_deg_per_s (sets the frame
@@ -80,6 +80,7 @@ import jax
 import numpy as np
 import pandas as pd
 
+from estimators import registry
 from rotsim import config as cfgmod
 from rotsim import jaxcache
 from rotsim.atomic import atomic_path
@@ -96,7 +97,7 @@ __all__ = [
     "summarise",
 ]
 
-ESTIMATORS = ("morph", "cfar", "fit", "posterior")
+ESTIMATORS = registry.names("map")  # the registry's methods that read a map (no profiles)
 MODES = ("reference", "magnitude", "calibrated")
 SWEEP_KEYS = ("seeds", "estimators", "mode", "batch")
 RADAR_KEYS = ("hpbw_az_deg", "hpbw_el_deg", "clutter", "speckle")
@@ -462,27 +463,24 @@ def _simulate(p: Point, s: _Setting):
 
 
 def _estimate(name: str, ds, radar, key) -> tuple[np.ndarray, Any]:
-    """Detections of ``name`` on ``ds`` as physical (slant range, azimuth), and the table."""
+    """Detections of ``name`` on ``ds`` as physical (slant range, azimuth), and the method's
+    own table (:func:`estimators.detect`). The fits run with the radar, the point's key, no
+    glint prior and the leakage added in power: the sweep's maps are the map domain's, which
+    adds the leakage in power, and its intervals are the noise's."""
+    from estimators import detect
+    from estimators.posterior import ChainTooShortWarning
     from rotsim.expected import labels_to_physical
 
-    if name == "morph":
-        from estimators.morph import detect_map
-
-        det = detect_map(ds)
-        est = labels_to_physical(ds, det[["range_m", "angle_deg"]].to_numpy(float))
-    elif name == "cfar":
-        from estimators.cfar import detect_cfar
-
-        det = detect_cfar(ds)
-        est = labels_to_physical(ds, det[["range_m", "angle_deg"]].to_numpy(float))
-    else:
-        from estimators.posterior import ChainTooShortWarning
-        from estimators.refine import detect_refined
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ChainTooShortWarning)
-            det = detect_refined(ds, method=name, radar=radar, key=key)
-        est = det[["range_m", "angle_deg"]].to_numpy(float)
+    m = registry.get(name)
+    fixed = {"radar": radar, "key": key, "glint": None, "leakage": "power"}
+    options = {k: v for k, v in fixed.items() if m.takes(k, ("map",))}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChainTooShortWarning)
+        det = detect(ds, name, **options)
+    det = det[det.attrs["columns"]]
+    est = det[["range_m", "angle_deg"]].to_numpy(float)
+    if not m.routes["map"].physical:
+        est = labels_to_physical(ds, est)
     return est.reshape(-1, 2), det
 
 

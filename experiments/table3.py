@@ -1,9 +1,10 @@
 """Table 3 from synthetic data: all 29 cases of Table 2, estimated and scored as the paper did.
 
-    rotsim table3 --out DIR [--method morph|cfar|matched|fit|posterior|focus|coherent]
-                  [--input figure|map] [--cases a b ...] [--seed S] [--text-car] [--frames N]
-                  [--background] [--glint LATERAL DEPTH] [--leakage power|coherent]
-                  [--match nominal|measurable]
+    rotsim table3 --out DIR [--method M] [--input figure|map] [--cases a b ...] [--seed S]
+                  [--text-car] [--frames N] [--background] [--glint LATERAL DEPTH | --no-glint]
+                  [--leakage coherent|power] [--match measurable|nominal]
+
+The methods ``M`` are :mod:`estimators.registry`'s, run through :func:`estimators.detect`.
 
 Orchestration only: scenes from :mod:`rotsim.scene`, the simulator and maps from
 :mod:`rotsim.signal` / :mod:`rotsim.maps`, renders from :mod:`rotsim.render`, estimators from
@@ -20,17 +21,20 @@ ground clutter and bright static returns; noise from ``fold_in(case key, BACKGRO
 as a user records an empty-scene sweep before the trial; CFAR subtracts it and the fit and the
 posterior hold it in their model. The paper's morphological method has no such step.
 
-``--glint LATERAL DEPTH`` (fit and posterior): a prior on the bodies' size, the RMS spread of
-their scatterers across and along the line of sight in metres (:class:`rotsim.glint.Spread`);
-the 90% intervals then hold the glint of such bodies (:mod:`rotsim.glint`). Table 2's person,
-averaged over heading, has 0.034 and 0.035 m (:func:`rotsim.glint.body_spread`).
-``--leakage coherent`` (fit and posterior): each echo and the leakage tone's side lobe added in
-amplitude at the phase that fits best (:func:`estimators.fit.fit_map`'s ``leakage``).
+``--glint LATERAL DEPTH`` (the fits): a prior on the bodies' size, the RMS spread of their
+scatterers across and along the line of sight in metres (:class:`rotsim.glint.Spread`); the 90%
+intervals then hold the glint of such bodies (:mod:`rotsim.glint`). The default is a person's,
+0.035 m each way (:data:`rotsim.glint.PERSON`: Table 2's person, averaged over heading, has
+0.034 and 0.035 m, :func:`rotsim.glint.body_spread`); ``--no-glint`` (or ``--glint 0 0``)
+gives the noise's intervals alone. ``--leakage`` (the fits): each echo and the leakage tone's
+side lobe added in amplitude at the phase that fits best (``coherent``, the default) or in
+power (:func:`estimators.fit.fit_map`'s ``leakage``).
 
-``--match measurable`` pairs the estimates with each body's measurable range and azimuth
-(:func:`rotsim.echoes.measurable`) instead of Table 2's positions; the goals scored against the
-measurable truth (``table3_measurable.csv``, the intervals' coverage) need it, as pairing by the
-car's footprint centre prefers a far scatterer to the face that dominates its return.
+``--match`` pairs the estimates with each body's measurable range and azimuth
+(:func:`rotsim.echoes.measurable`; ``measurable``, the default) or with Table 2's positions
+(``nominal``); the goals scored against the measurable truth (``table3_measurable.csv``, the
+intervals' coverage) need the former, as pairing by the car's footprint centre prefers a far
+scatterer to the face that dominates its return.
 ``detections.csv`` holds every estimate with the target it is paired with (empty: a false
 alarm), so the table can be scored again without estimating again.
 
@@ -54,7 +58,7 @@ from estimators.fit import INTERVAL_COLUMNS, LEAKAGE
 from experiments import metrics
 from rotsim import jaxcache, maps, signal
 from rotsim.atomic import atomic_path, write_text
-from rotsim.glint import Spread
+from rotsim.glint import PERSON, Spread
 from rotsim.pipeline import truth
 from rotsim.render import plot_extents, render_figure
 from rotsim.scene import Scene, parse_scene, table2
@@ -85,8 +89,10 @@ TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
 # the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
 DETECT_Z = 5.0
-METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent")
-REFINED = ("fit", "posterior", "focus", "coherent")  # the methods of estimators.refine
+# the paper's method, the one that reads the rendered figures (--input figure); the others
+# read the numeric maps
+PAPER_METHOD = "morph"
+DEFAULT = "default"  # an option left at the method's own default (the best known setting)
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
 # a car's dominant face lies about 2 m before its footprint centre)
@@ -151,46 +157,50 @@ def estimate(
     workdir: Path,
     key: jax.Array | None = None,
     background=None,
-    glint: Spread | None = None,
-    leakage: str = "power",
+    glint: Spread | None | str = DEFAULT,
+    leakage: str = DEFAULT,
 ) -> pd.DataFrame:
-    """Detections of one map: morph on renders or the numeric map, CFAR on the map, or the
-    fit / posterior (:mod:`estimators.refine`) on the map; ``background`` (CFAR, fit and
-    posterior): the map of the site without targets; ``glint`` (fit and posterior): a prior
-    on the bodies' size, for glint-aware intervals."""
-    if method == "cfar":
-        from estimators.cfar import detect_cfar
+    """Detections of one map by ``method`` (:func:`estimators.detect`), in the method's own
+    table: the paper's method on renders of every receiver (``source`` ``figure``) or any
+    method on the numeric map. ``background``: the map of the site without targets (the
+    methods that take one); ``key``: the estimators' random key (the posterior's chains);
+    ``glint`` and ``leakage``: the fits' options, :data:`DEFAULT` for the method's own."""
+    from estimators import detect, registry
 
-        return detect_cfar(ds, background=background)
-    if method == "matched":
-        from estimators.matched import detect_matched
-
-        return detect_matched(ds, background=background)
-    if method in REFINED:
-        from estimators.refine import detect_refined
-
-        return detect_refined(
-            ds, method=method, key=key, background=background, glint=glint, leakage=leakage
-        )
-    if glint is not None:
-        raise ValueError(f"--glint is for fit, posterior, focus and coherent, not {method}")
+    m = registry.get(method)
+    options: dict = {}
+    for name, value in (("glint", glint), ("leakage", leakage)):
+        if value != DEFAULT:
+            if not m.takes(name):
+                raise ValueError(f"--{name} is for {_fits(name)}, not {method}")
+            options[name] = value
     if background is not None:
-        raise ValueError("the morphological method has no background step: drop --background")
-    from estimators.morph import detect_image, detect_map
-
+        if not m.takes("background"):
+            raise ValueError("the morphological method has no background step: drop --background")
+        options["background"] = background
+    if key is not None and m.takes("key"):
+        options["key"] = key
     if source == "map":
-        return detect_map(ds)
+        det = detect(ds, method, **options)
+        return det[det.attrs["columns"]]
     range_extent, angle_extent = plot_extents(ds)
     paths = []
     for rx in range(ds.sizes["rx"]):
         p = workdir / f"rx{rx + 1}.png"
         render_figure(ds, p, rx=rx, title=f"receiver {rx + 1}")
         paths.append(p)
-    return detect_image(
-        [str(p) for p in paths],
-        range_extent=range_extent,
-        angle_extent=angle_extent,
+    det = detect(
+        [str(p) for p in paths], method, range_extent=range_extent, angle_extent=angle_extent
     )
+    return det[det.attrs["columns"]]
+
+
+def _fits(option: str) -> str:
+    """The methods that take ``option`` on maps, as a phrase: 'fit, posterior, ... and x'."""
+    from estimators import registry
+
+    names = [n for n in registry.names() if registry.get(n).takes(option)]
+    return ", ".join(names[:-1]) + f" and {names[-1]}"
 
 
 def score_case(
@@ -202,9 +212,9 @@ def score_case(
     text_car: bool,
     frames: int | None,
     background: bool = False,
-    glint: Spread | None = None,
-    leakage: str = "power",
-    match: str = "nominal",
+    glint: Spread | None | str = DEFAULT,
+    leakage: str = DEFAULT,
+    match: str = "measurable",
 ) -> tuple[list[dict], dict, pd.DataFrame]:
     """Simulate, estimate and match one case: its targets.csv rows, its cases.csv row and its
     detections (detections.csv: every estimate, with the target it is paired with).
@@ -213,9 +223,9 @@ def score_case(
     """
     scene = case_scene(case, text_car=text_car, frames=frames)
     key = jax.random.fold_in(jax.random.key(seed), index)
-    from estimators.refine import PHASE_METHODS
+    from estimators import registry
 
-    focus = method in PHASE_METHODS
+    focus = "profiles" in registry.get(method).inputs
     ds = simulate_case(scene, key, profiles=focus)
     empty = simulate_case(scene, key, empty=True, profiles=focus) if background else None
     with tempfile.TemporaryDirectory() as tmp:
@@ -306,7 +316,7 @@ def run(
     out: str | Path,
     *,
     method: str = "morph",
-    source: str = "figure",
+    source: str | None = None,
     cases: Sequence[str] | None = None,
     seed: int = 0,
     text_car: bool = False,
@@ -314,31 +324,62 @@ def run(
     progress: bool = True,
     workers: int = 1,
     background: bool = False,
-    glint: Spread | None = None,
-    leakage: str = "power",
-    match: str = "nominal",
+    glint: Spread | None | str = DEFAULT,
+    leakage: str = DEFAULT,
+    match: str = "measurable",
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary.
 
-    ``match``: pair the estimates with Table 2's positions (``nominal``, the paper's ground
-    truth) or with the measurable ones (``measurable``); both tables are scored on the pairs.
+    Parameters
+    ----------
+    out : str or Path
+        The output folder.
+    method : str
+        One of :func:`estimators.registry.names` (default ``morph``, the paper's).
+    source : str, optional
+        ``figure`` (renders, the paper's method only) or ``map``; default ``figure`` for the
+        paper's method and ``map`` for the others.
+    glint : rotsim.glint.Spread, None or "default"
+        The fits' prior on the bodies' size: :data:`DEFAULT` the method's own (a person's,
+        :data:`rotsim.glint.PERSON`), None none.
+    leakage : str
+        The fits' leakage term: ``coherent``, ``power`` or :data:`DEFAULT` (coherent).
+    match : str
+        Pair the estimates with each body's measurable position (``measurable``, default) or
+        with Table 2's (``nominal``, the paper's ground truth); both tables are scored on the
+        pairs.
+    cases, seed, text_car, frames, progress, workers, background
+        See the module docstring.
+
+    Returns
+    -------
+    dict
+        The summary (also written to ``summary.json``).
     """
-    if method not in METHODS:
-        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
+    from estimators import registry
+
+    m = registry.get(method)
+    if source is None:
+        source = "figure" if method == PAPER_METHOD else "map"
     if source not in ("figure", "map"):
         raise ValueError(f"input is {source!r}, expected 'figure' or 'map'")
-    if method in ("matched", *REFINED) and source != "map":
+    if source != "map" and method != PAPER_METHOD:
         raise ValueError(f"--method {method} runs on the numeric maps: use --input map")
-    if background and method == "morph":
+    if background and not m.takes("background"):
         raise ValueError("--background: the morphological method has no background step")
-    if glint is not None and method not in REFINED:
-        raise ValueError(f"--glint is for fit, posterior, focus and coherent, not {method}")
-    if leakage not in LEAKAGE:
+    if glint != DEFAULT and not m.takes("glint"):
+        raise ValueError(f"--glint is for {_fits('glint')}, not {method}")
+    if leakage != DEFAULT and leakage not in LEAKAGE:
         raise ValueError(f"leakage is {leakage!r}, expected one of {LEAKAGE}")
-    if leakage != "power" and method not in REFINED:
-        raise ValueError(f"--leakage is for fit, posterior, focus and coherent, not {method}")
+    if leakage != DEFAULT and not m.takes("leakage"):
+        raise ValueError(f"--leakage is for {_fits('leakage')}, not {method}")
     if match not in MATCH:
         raise ValueError(f"match is {match!r}, expected one of {MATCH}")
+    # the defaults resolved: the fits' best known options, the others take none
+    if m.takes("glint"):
+        glint = PERSON if glint == DEFAULT else glint
+    if m.takes("leakage"):
+        leakage = "coherent" if leakage == DEFAULT else leakage
     all_cases = list(table2())
     chosen = list(all_cases if not cases else cases)
     for c in chosen:
@@ -407,8 +448,8 @@ def run(
         seed=seed,
         text_car=text_car,
         background=background,
-        glint=None if glint is None else [glint.lateral_m, glint.depth_m],
-        leakage=leakage,
+        glint=[glint.lateral_m, glint.depth_m] if isinstance(glint, Spread) else None,
+        leakage=None if leakage == DEFAULT else leakage,
         match=match,
     )
 

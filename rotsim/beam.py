@@ -22,7 +22,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from rotsim.config import ConfigError, _concrete, _scalar
+from rotsim.config import ConfigError, as_scalar, concrete_value
 
 _FOUR_LN2 = 4.0 * math.log(2.0)
 
@@ -41,7 +41,7 @@ def gain(beam: AbstractBeam, az: Array, el: Array) -> Array:
 
 
 def _positive(name: str, value: Array, upper: float = math.inf) -> None:
-    v = _concrete(value)
+    v = concrete_value(value)
     if v is not None and not (0.0 < v <= upper):
         raise ConfigError(f"{name} = {v:g} is out of range: expected > 0 and <= {upper:g}")
 
@@ -52,8 +52,8 @@ class GaussianBeam(AbstractBeam):
     ``hpbw_az_deg`` and ``hpbw_el_deg`` are one-way **power** half-power beam widths (deg).
     """
 
-    hpbw_az_deg: Float[Array, ""] = eqx.field(converter=_scalar)
-    hpbw_el_deg: Float[Array, ""] = eqx.field(converter=_scalar, default=40.0)
+    hpbw_az_deg: Float[Array, ""] = eqx.field(converter=as_scalar)
+    hpbw_el_deg: Float[Array, ""] = eqx.field(converter=as_scalar, default=40.0)
 
     def __check_init__(self) -> None:
         _positive("hpbw_az_deg", self.hpbw_az_deg, 360.0)
@@ -68,8 +68,8 @@ class GaussianBeam(AbstractBeam):
 class CosineBeam(AbstractBeam):
     """``cos(az)^q_az * cos(el)^q_el`` (one-way power), zero beyond +-90 deg."""
 
-    q_az: Float[Array, ""] = eqx.field(converter=_scalar)
-    q_el: Float[Array, ""] = eqx.field(converter=_scalar, default=4.0)
+    q_az: Float[Array, ""] = eqx.field(converter=as_scalar)
+    q_el: Float[Array, ""] = eqx.field(converter=as_scalar, default=4.0)
 
     def __check_init__(self) -> None:
         _positive("q_az", self.q_az, 1e4)
@@ -108,7 +108,10 @@ class TabulatedBeam(AbstractBeam):
                     f"{name}_deg and {name}_db must be 1-D of equal length >= 2; got shapes "
                     f"{x.shape} and {y.shape}"
                 )
-            if _concrete(jnp.min(jnp.diff(x))) is not None and float(jnp.min(jnp.diff(x))) <= 0:
+            if (
+                concrete_value(jnp.min(jnp.diff(x))) is not None
+                and float(jnp.min(jnp.diff(x))) <= 0
+            ):
                 raise ConfigError(f"{name}_deg must increase strictly")
 
     def gain(self, az: Array, el: Array) -> Array:

@@ -23,7 +23,8 @@ from jaxtyping import Array, Float
 from rotsim.constants import SPEED_OF_LIGHT
 
 
-def _scalar(x: Any) -> Array:
+def as_scalar(x: Any) -> Array:
+    """``x`` as a JAX array of the default float type (a configuration field's value)."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
@@ -99,28 +100,28 @@ class RadarConfig(eqx.Module):
     rx: int = eqx.field(static=True, default=4)
     adc_bits: int = eqx.field(static=True, default=16)
     direction: int = eqx.field(static=True, default=1)
-    f0_hz: Float[Array, ""] = eqx.field(converter=_scalar, default=77e9)
-    slope_hz_per_s: Float[Array, ""] = eqx.field(converter=_scalar, default=29.982e12)
-    idle_s: Float[Array, ""] = eqx.field(converter=_scalar, default=100e-6)
-    adc_start_s: Float[Array, ""] = eqx.field(converter=_scalar, default=6e-6)
-    ramp_end_s: Float[Array, ""] = eqx.field(converter=_scalar, default=60e-6)
-    sample_rate_hz: Float[Array, ""] = eqx.field(converter=_scalar, default=10e6)
-    frame_period_s: Float[Array, ""] = eqx.field(converter=_scalar, default=40e-3)
-    fov_deg: Float[Array, ""] = eqx.field(converter=_scalar, default=180.0)
-    start_deg: Float[Array, ""] = eqx.field(converter=_scalar, default=0.0)
-    tx_power_dbm: Float[Array, ""] = eqx.field(converter=_scalar, default=12.0)
-    tx_gain_dbi: Float[Array, ""] = eqx.field(converter=_scalar, default=9.0)
-    rx_gain_dbi: Float[Array, ""] = eqx.field(converter=_scalar, default=9.0)
-    noise_figure_db: Float[Array, ""] = eqx.field(converter=_scalar, default=15.0)
-    if_gain_db: Float[Array, ""] = eqx.field(converter=_scalar, default=48.0)
-    adc_full_scale_v: Float[Array, ""] = eqx.field(converter=_scalar, default=1.0)
-    impedance_ohm: Float[Array, ""] = eqx.field(converter=_scalar, default=50.0)
-    temperature_k: Float[Array, ""] = eqx.field(converter=_scalar, default=290.0)
-    height_m: Float[Array, ""] = eqx.field(converter=_scalar, default=1.0)
-    arm_m: Float[Array, ""] = eqx.field(converter=_scalar, default=0.05)
-    rx_spacing_m: Float[Array, ""] = eqx.field(converter=_scalar, default=float("nan"))
-    hpf1_hz: Float[Array, ""] = eqx.field(converter=_scalar, default=175e3)
-    hpf2_hz: Float[Array, ""] = eqx.field(converter=_scalar, default=350e3)
+    f0_hz: Float[Array, ""] = eqx.field(converter=as_scalar, default=77e9)
+    slope_hz_per_s: Float[Array, ""] = eqx.field(converter=as_scalar, default=29.982e12)
+    idle_s: Float[Array, ""] = eqx.field(converter=as_scalar, default=100e-6)
+    adc_start_s: Float[Array, ""] = eqx.field(converter=as_scalar, default=6e-6)
+    ramp_end_s: Float[Array, ""] = eqx.field(converter=as_scalar, default=60e-6)
+    sample_rate_hz: Float[Array, ""] = eqx.field(converter=as_scalar, default=10e6)
+    frame_period_s: Float[Array, ""] = eqx.field(converter=as_scalar, default=40e-3)
+    fov_deg: Float[Array, ""] = eqx.field(converter=as_scalar, default=180.0)
+    start_deg: Float[Array, ""] = eqx.field(converter=as_scalar, default=0.0)
+    tx_power_dbm: Float[Array, ""] = eqx.field(converter=as_scalar, default=12.0)
+    tx_gain_dbi: Float[Array, ""] = eqx.field(converter=as_scalar, default=9.0)
+    rx_gain_dbi: Float[Array, ""] = eqx.field(converter=as_scalar, default=9.0)
+    noise_figure_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=15.0)
+    if_gain_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=48.0)
+    adc_full_scale_v: Float[Array, ""] = eqx.field(converter=as_scalar, default=1.0)
+    impedance_ohm: Float[Array, ""] = eqx.field(converter=as_scalar, default=50.0)
+    temperature_k: Float[Array, ""] = eqx.field(converter=as_scalar, default=290.0)
+    height_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=1.0)
+    arm_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=0.05)
+    rx_spacing_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=float("nan"))
+    hpf1_hz: Float[Array, ""] = eqx.field(converter=as_scalar, default=175e3)
+    hpf2_hz: Float[Array, ""] = eqx.field(converter=as_scalar, default=350e3)
 
     def __check_init__(self) -> None:
         for name, value, lo in (
@@ -144,7 +145,8 @@ class RadarConfig(eqx.Module):
         _check_values(self)
 
 
-def _concrete(x: Array) -> float | None:
+def concrete_value(x: Array) -> float | None:
+    """``x`` as a Python float, or None while it is traced (its value unknown until run)."""
     if isinstance(x, jax.core.Tracer):  # pyright: ignore[reportAttributeAccessIssue]
         return None
     return float(np.asarray(x))
@@ -153,16 +155,16 @@ def _concrete(x: Array) -> float | None:
 def _check_values(cfg: RadarConfig) -> None:
     """Check the bounds of every concrete field; traced fields are left to :func:`checked`."""
     for name, (lo, hi, inclusive) in _BOUNDS.items():
-        v = _concrete(getattr(cfg, name))
+        v = concrete_value(getattr(cfg, name))
         if v is None or (name == "rx_spacing_m" and math.isnan(v)):
             continue
         ok = (v >= lo if inclusive else v > lo) and v <= hi and not math.isnan(v)
         if not ok:
             lo_txt = f">= {lo:g}" if inclusive else f"> {lo:g}"
             raise ConfigError(f"{name} = {v:g} is out of range: expected {lo_txt} and <= {hi:g}")
-    adc_start = _concrete(cfg.adc_start_s)
-    ramp_end = _concrete(cfg.ramp_end_s)
-    fs = _concrete(cfg.sample_rate_hz)
+    adc_start = concrete_value(cfg.adc_start_s)
+    ramp_end = concrete_value(cfg.ramp_end_s)
+    fs = concrete_value(cfg.sample_rate_hz)
     if adc_start is not None and ramp_end is not None and fs is not None:
         sampling_end = adc_start + cfg.samples / fs
         if sampling_end > ramp_end * (1 + 1e-9):
@@ -171,8 +173,8 @@ def _check_values(cfg: RadarConfig) -> None:
                 f"{sampling_end * 1e6:g} us, "
                 f"after ramp_end_s = {ramp_end * 1e6:g} us: expected the samples inside the ramp"
             )
-    chirp = _concrete(cfg.idle_s + cfg.ramp_end_s)
-    frame = _concrete(cfg.frame_period_s)
+    chirp = concrete_value(cfg.idle_s + cfg.ramp_end_s)
+    frame = concrete_value(cfg.frame_period_s)
     if chirp is not None and frame is not None and cfg.chirps * chirp > frame * (1 + 1e-9):
         raise ConfigError(
             f"chirps x (idle_s + ramp_end_s) = {cfg.chirps * chirp * 1e3:g} ms exceeds "

@@ -12,6 +12,11 @@ imaginary parts, ADC counts, the window's coherent gain removed), with coordinat
 ``frame_deg(frame)`` (the boresight at the middle of each frame's chirps, physical) and
 ``bin_m(bin)`` (each bin's true range). Their phase across frames holds the rotor arm's
 synthetic aperture (:mod:`estimators.focus`); a figure's pixels have no phase.
+
+The accessors every estimator reads a map through live here too: the radar a map was made
+with (:func:`map_radar`, from its stored configuration, :func:`map_config`), the window of its
+model (:func:`map_window`), its receivers' mean in the mode's linear quantity (:func:`map_data`)
+and whether a map of the empty site fits it (:func:`check_background`).
 """
 
 from __future__ import annotations
@@ -19,12 +24,15 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import xarray as xr
 
 from rotsim.atomic import atomic_path
+
+if TYPE_CHECKING:
+    from rotsim.signal import Radar
 
 MODES = ("reference", "calibrated", "magnitude", "figure", "scan")
 QUANTITIES = ("normalised magnitude", "power", "magnitude", "intensity")
@@ -149,6 +157,86 @@ def profiles(ds: xr.Dataset, name: str = "map") -> np.ndarray:
     """The complex range profiles (rx, frame, bin) a map carries, or a clear error."""
     v = np.asarray(check_profiles(ds, name).values, dtype=np.float64)
     return v[..., 0] + 1j * v[..., 1]
+
+
+def map_radar(ds: xr.Dataset, radar: Radar | None = None) -> Radar:
+    """The radar a map was made with: its stored configuration, default beam, leakage, noise.
+
+    ``radar``, where given, is returned as it is (a caller's own radar overrides the map's).
+    """
+    from rotsim import config as cfgmod
+    from rotsim.signal import Radar
+
+    if radar is not None:
+        return radar
+    try:
+        stored = json.loads(ds.attrs["config"])["radar"]
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(
+            "the map carries no radar configuration (attrs['config']['radar']): pass radar="
+        ) from err
+    return Radar(config=cfgmod.from_dict(stored))
+
+
+def map_window(ds: xr.Dataset) -> str:
+    """The window the map's model takes: a ``calibrated`` map's stored one, Hann if it stores
+    none (the other modes' models take none, whatever it names)."""
+    try:
+        stored = json.loads(ds.attrs["config"]).get("window")
+    except (KeyError, TypeError, AttributeError, json.JSONDecodeError):
+        stored = None
+    return stored if isinstance(stored, str) and stored else "hann"
+
+
+def map_data(ds: xr.Dataset) -> tuple[np.ndarray, int]:
+    """The receivers' mean map in the mode's linear quantity (angle, range), and their count."""
+    check_map(ds, "ds")
+    values = np.asarray(ds["intensity"].values, dtype=np.float64)
+    if int(ds.attrs["db"]):
+        factor = 10.0 if ds.attrs["quantity"] == "power" else 20.0
+        values = 10.0 ** (values / factor)  # -inf dB (blanked bins) -> 0
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"ds.intensity has {int(np.sum(~np.isfinite(values)))} non-finite values")
+    return values.mean(axis=0), values.shape[0]
+
+
+def map_config(ds: xr.Dataset, name: str = "map") -> dict:
+    """The radar configuration a map stores (``attrs['config']['radar']``, a dict of
+    :class:`rotsim.config.RadarConfig` fields), or a ValueError naming the map."""
+    try:
+        return json.loads(ds.attrs["config"])["radar"]
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(
+            f"{name} carries no radar configuration (attrs['config']['radar'])"
+        ) from err
+
+
+def check_background(ds: xr.Dataset, empty: xr.Dataset) -> None:
+    """Raise ValueError unless ``empty`` is a map of ``ds``'s site made with the same sweep:
+    the same mode, the same axes and the same stored radar configuration."""
+    check_map(empty, "background")
+    check_map(ds, "ds")
+    mode = str(ds.attrs.get("mode"))
+    if empty.attrs.get("mode") != mode:
+        raise ValueError(
+            f"background is a {empty.attrs.get('mode')!r} map, expected {mode!r} like ds"
+        )
+    for coord in ("angle_deg", "range_m"):
+        a, b = np.asarray(ds[coord].values), np.asarray(empty[coord].values)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=0.0, atol=1e-9):
+            raise ValueError(
+                f"background's {coord} axis ({b.size} values, {b[:1]}..{b[-1:]}) differs from "
+                f"ds's ({a.size} values, {a[:1]}..{a[-1:]}): record it with the same sweep"
+            )
+    mine, theirs = map_config(ds, "ds"), map_config(empty, "background")
+    same = lambda k: json.dumps(mine.get(k)) == json.dumps(theirs.get(k))  # noqa: E731 (NaN==NaN)
+    differ = sorted(k for k in set(mine) | set(theirs) if not same(k))
+    if differ:
+        first = differ[0]
+        raise ValueError(
+            f"background was made with another radar configuration: {', '.join(differ)} differ "
+            f"({first} is {theirs.get(first)!r}, ds has {mine.get(first)!r})"
+        )
 
 
 def save_map(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:

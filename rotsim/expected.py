@@ -826,13 +826,3 @@ def labels_to_physical(ds, est: np.ndarray) -> np.ndarray:
     return np.stack(
         [np.interp(b, np.arange(pr.size), pr), np.interp(f, np.arange(pa.size), pa)], axis=1
     )
-
-
-def sample_map(radar: Radar, targets: MapTargets, key: jax.Array, *, mode: str = "reference"):
-    """A map drawn from the model: every receiver's expected map plus Gaussian noise of the
-    model's variance (receiver r from ``fold_in(key, r)``), as a map Dataset with the mode's
-    axes and the radar's configuration. :func:`rotsim.mapsim.simulate_map` with
-    ``noise='gaussian'``; its default draws the chirps' exact statistics."""
-    from rotsim import mapsim
-
-    return mapsim.simulate_map(radar, targets, key, mode=mode, noise="gaussian")

@@ -72,6 +72,7 @@ from rotsim.echoes import Scatterers
 from rotsim.signal import Radar
 
 __all__ = [
+    "PERSON",
     "Spread",
     "angle_scale_deg",
     "arm_factor",
@@ -104,6 +105,11 @@ class Spread:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} is {v!r}, expected a finite spread >= 0 in metres")
+
+
+# Table 2's person, averaged over heading (:func:`body_spread`): 0.034 m across the line of
+# sight and 0.035 m along it, rounded up. The estimators' default prior on a body's size.
+PERSON = Spread(0.035, 0.035)
 
 
 def body_spread(

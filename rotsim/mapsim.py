@@ -15,7 +15,7 @@ FFT leaves in each bin:
   skew at low SNR and few chirps included;
 - ``noise="gaussian"``: the expected map plus Gaussian noise of its variance on each
   receiver (receiver ``r`` from ``fold_in(key, r)``), right by the central limit theorem when
-  the chirps are many; :func:`rotsim.expected.sample_map` is this.
+  the chirps are many; :func:`sample_map` is this.
 
 With ``speckle=True`` a body's scatterers add in amplitude instead, with the IF simulator's
 gains (phases and Swerling amplitudes) for the same key (:func:`rotsim.signal.scatterer_gains`),
@@ -55,7 +55,7 @@ from rotsim import expected, maps
 from rotsim.echoes import Scatterers
 from rotsim.signal import Radar, scatterer_gains, swerling_factors
 
-__all__ = ["NOISE_MODELS", "simulate_map"]
+__all__ = ["NOISE_MODELS", "sample_map", "simulate_map"]
 
 NOISE_MODELS = ("chirps", "gaussian")
 SWERLING_TAG = 0x5E12  # keeps the Swerling draw apart from the receivers' keys 0, 1, ...
@@ -221,3 +221,13 @@ def _as_map(cfg, values: np.ndarray, mode: str, window_name: str, leakage: str) 
             "leakage": leakage,  # how its echoes and the leakage add (fit.leakage_coherent)
         },
     )
+
+
+def sample_map(
+    radar: Radar, targets: expected.MapTargets, key: jax.Array, *, mode: str = "reference"
+) -> xr.Dataset:
+    """A map drawn from the model: every receiver's expected map plus Gaussian noise of the
+    model's variance (receiver r from ``fold_in(key, r)``), as a map Dataset with the mode's
+    axes and the radar's configuration. :func:`simulate_map` with ``noise='gaussian'``; its
+    default draws the chirps' exact statistics."""
+    return simulate_map(radar, targets, key, mode=mode, noise="gaussian")

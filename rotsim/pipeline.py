@@ -1,4 +1,5 @@
 """End-to-end runs that the CLI and notebooks share: simulate a scene, process a capture.
+Detection on a map file is the estimators' (:func:`estimators.files.detect_file`).
 
 Orchestration only: the physics is in :mod:`rotsim.signal`, the processing in :mod:`rotsim.maps`.
 """
@@ -19,7 +20,7 @@ import xarray as xr
 from rotsim import config as cfgmod
 from rotsim import echoes as echomod
 from rotsim import maps, signal
-from rotsim.atomic import atomic_path, write_text
+from rotsim.atomic import write_text
 from rotsim.dataset import save_map
 from rotsim.io import dca1000
 from rotsim.io.packets import HEADER_BYTES, PACKET_BYTES, DroppedPacketsWarning, read_packets
@@ -208,7 +209,7 @@ def process_setup_capture(
 
         size = stream.size
     else:
-        sizes = [dca1000._file_size(Path(p)) for p in files]  # its missing-file errors
+        sizes = [dca1000.file_size(Path(p)) for p in files]  # its missing-file errors
         mm = [
             np.memmap(p, dtype=np.uint8, mode="r") for p, n in zip(files, sizes, strict=True) if n
         ]
@@ -277,165 +278,3 @@ def _looks_like_packets(head: np.ndarray) -> bool:
         and int.from_bytes(b[:4], "little") == 1
         and not any(b[4:HEADER_BYTES])
     )
-
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-METHODS = ("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent")
-PHASE_METHODS = ("focus", "coherent")  # the methods that need the map's complex profiles
-
-
-def estimate_file(
-    source: str | os.PathLike[str],
-    out_csv: str | os.PathLike[str],
-    *,
-    method: str = "morph",
-    range_extent: Sequence[float] | None = None,
-    angle_extent: Sequence[float] | None = None,
-    known_count: int | None = None,
-    value_range: Sequence[float] | None = None,
-    corner: int | None = None,
-    background: str | os.PathLike[str] | None = None,
-    glint=None,
-    coherent_options: dict | None = None,
-) -> dict[str, Path]:
-    """Detect targets on a map.nc or a figure image; write detections.csv and a PNG beside it.
-
-    An image needs the range at the plot box's left/right edges and the angle at its top/bottom
-    edges (and, for the fit, the colour bar's end values in dB: ``value_range``). On a map the
-    fit and the posterior are the physics model's (:mod:`estimators.refine`); on an image, whose
-    processing that model does not know, the local model of :mod:`estimators.local_fit` about
-    the morphological detections (the default beam's HPBW fixed). ``corner``: with the
-    posterior, also write a corner plot of that detection (0-based) beside the table.
-    ``background``: a map.nc of the same site without targets, made with the same sweep (an
-    empty-scene recording): CFAR and the matched filter (:mod:`estimators.matched`) subtract
-    it, the fit and the posterior hold it in their model (:func:`estimators.fit.fit_map`).
-    ``glint``: a :class:`rotsim.glint.Spread`, the bodies' size, for the fit's and the
-    posterior's glint-aware intervals on maps. ``matched`` (the beam-matched filter) needs a
-    map: its template is the stored radar's response. ``coherent_options`` (``pfa``,
-    ``merge_m``) go to :func:`estimators.coherent.detect_coherent` with ``coherent``.
-    A map without targets yields an empty table, not an error.
-    """
-    from rotsim.dataset import load_map
-
-    src, out = Path(source), Path(out_csv)
-    if method not in METHODS:
-        raise ValueError(f"method is {method!r}, expected one of {METHODS}")
-    if not src.is_file():
-        raise FileNotFoundError(f"input {str(src)!r} does not exist")
-    suffix = src.suffix.lower()
-    if corner is not None and method != "posterior":
-        raise ValueError(f"--corner needs --method posterior (got --method {method})")
-    if corner is not None and suffix != ".nc":
-        raise ValueError(
-            f"--corner is for maps (.nc): {src.name}'s posterior is the local model's, with no "
-            "corner plot yet"
-        )
-    if glint is not None and (
-        suffix != ".nc" or method not in ("fit", "posterior", *PHASE_METHODS)
-    ):
-        raise ValueError(
-            f"--glint is for maps (.nc) with --method fit, posterior, focus or coherent (got "
-            f"{src.name} with --method {method})"
-        )
-    if coherent_options and method != "coherent":
-        given = ", ".join(f"--{k.replace('_', '-')}" for k in coherent_options)
-        raise ValueError(f"{given}: for --method coherent only (got --method {method})")
-    if method in PHASE_METHODS and suffix != ".nc":
-        raise ValueError(
-            f"--method {method} is for maps (.nc) with complex profiles (`rotsim process "
-            f"--profiles` or `rotsim simulate --profiles`): {src.name} is an image, with no phase"
-        )
-    if method == "matched" and suffix != ".nc":
-        raise ValueError(
-            f"--method matched is for maps (.nc): its template is the stored radar's response, "
-            f"and {src.name} is an image with no radar configuration"
-        )
-    empty = None
-    if background is not None:
-        if suffix != ".nc" or method == "morph":
-            raise ValueError(
-                "--background is for maps (.nc) with --method cfar, matched, fit, posterior, "
-                f"focus or coherent (got {src.name} with --method {method}): the paper's method "
-                "has no such step"
-            )
-        empty = load_map(background)
-    paths: dict[str, Path] = {}
-    if suffix in IMAGE_SUFFIXES and method in ("fit", "posterior") and value_range is None:
-        raise ValueError(
-            f"--method {method} on an image fits dB values: give --value-range V0 V1 (the "
-            f"colour bar's bottom and top values of {src.name})"
-        )
-    if suffix in IMAGE_SUFFIXES:
-        if range_extent is None or angle_extent is None:
-            raise ValueError(
-                f"{src.name} is an image: give --range-extent R0 R1 and --angle-extent A0 A1 "
-                "(the values at the left/right and top/bottom edges of its plot box)"
-            )
-        from rotsim.io.figure import read_figure
-
-        r_ext = (float(range_extent[0]), float(range_extent[1]))
-        a_ext = (float(angle_extent[0]), float(angle_extent[1]))
-        v_ext = None if value_range is None else (float(value_range[0]), float(value_range[1]))
-        ds = read_figure(src, range_extent=r_ext, angle_extent=a_ext, value_range=v_ext)
-        if method in ("morph", "fit", "posterior"):
-            from estimators.morph import detect_image
-
-            det = detect_image(
-                str(src), range_extent=r_ext, angle_extent=a_ext, known_count=known_count
-            )
-            if method != "morph" and len(det):
-                from estimators.local_fit import fit_local, sample_local
-                from rotsim.beam import beam_fit_result
-
-                fit = fit_local(ds, det, beam_width_deg=float(beam_fit_result()["hpbw_deg"]))
-                det = fit.to_frame() if method == "fit" else sample_local(ds, fit)
-        else:
-            from estimators.cfar import detect_cfar
-
-            det = detect_cfar(ds)
-    elif suffix == ".nc":
-        ds = load_map(src)
-        if method == "morph":
-            from estimators.morph import detect_map
-
-            det = detect_map(ds, known_count=known_count)
-        elif method in ("fit", "posterior", *PHASE_METHODS):
-            from estimators.refine import detect_refined
-
-            corner_png = (
-                out.with_name(f"{out.stem}_corner{corner}.png") if corner is not None else None
-            )
-            det = detect_refined(
-                ds,
-                method=method,
-                corner=corner,
-                corner_path=corner_png,
-                background=empty,
-                glint=glint,
-                coherent_options=coherent_options,
-            )
-            if corner_png is not None:
-                paths["corner"] = corner_png
-        elif method == "matched":
-            from estimators.matched import detect_matched
-
-            det = detect_matched(ds, background=empty)
-        else:
-            from estimators.cfar import detect_cfar
-
-            det = detect_cfar(ds, background=empty)
-    else:
-        raise ValueError(
-            f"input {src.name!r} has suffix {suffix!r}: expected a map (.nc) or an image "
-            f"({', '.join(IMAGE_SUFFIXES)})"
-        )
-    with atomic_path(out) as tmp:
-        det.to_csv(tmp, index=False)
-    marks = [
-        (float(r), float(a), f"{i + 1}")
-        for i, (r, a) in enumerate(zip(det["range_m"], det["angle_deg"], strict=True))
-    ]
-    png = render_figure(
-        ds, out.with_suffix(".png"), title=f"{method}: {len(det)} detections", annotate=marks
-    )
-    return {"detections": out, "png": png, **paths}

@@ -32,7 +32,7 @@ from rotsim import config as cfgmod
 from rotsim import echoes as echomod
 from rotsim import geometry
 from rotsim.beam import AbstractBeam, default_beam
-from rotsim.config import ConfigError, RadarConfig, _concrete, _scalar
+from rotsim.config import ConfigError, RadarConfig, as_scalar, concrete_value
 from rotsim.constants import BOLTZMANN, SPEED_OF_LIGHT
 from rotsim.echoes import Scatterers
 
@@ -66,7 +66,7 @@ class ThermalNoise(AbstractNoise):
     interference, LO phase noise, the capture chain) cannot be told from one image.
     """
 
-    excess_db: Float[Array, ""] = eqx.field(converter=_scalar, default=0.0)
+    excess_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=0.0)
 
     def sigma_counts(self, cfg: RadarConfig) -> Array:
         scale = 10.0 ** (self.excess_db / 20.0)
@@ -114,8 +114,8 @@ class Leakage(eqx.Module):
     per-chirp maximum) with range sidelobes below the persons' echoes.
     """
 
-    power_dbm: Float[Array, ""] = eqx.field(converter=_scalar, default=-30.0)
-    range_m: Float[Array, ""] = eqx.field(converter=_scalar, default=0.12)
+    power_dbm: Float[Array, ""] = eqx.field(converter=as_scalar, default=-30.0)
+    range_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=0.12)
 
 
 class Clutter(eqx.Module):
@@ -137,13 +137,13 @@ class Clutter(eqx.Module):
 
     angles: int = eqx.field(static=True, default=720)
     bright: int = eqx.field(static=True, default=24)
-    sigma0_db: Float[Array, ""] = eqx.field(converter=_scalar, default=-22.0)
-    dynamic_sigma0_db: Float[Array, ""] = eqx.field(converter=_scalar, default=-jnp.inf)
-    max_range_m: Float[Array, ""] = eqx.field(converter=_scalar, default=45.0)
-    bright_rcs_dbsm: Float[Array, ""] = eqx.field(converter=_scalar, default=-10.0)
-    bright_spread_db: Float[Array, ""] = eqx.field(converter=_scalar, default=6.0)
-    bright_min_m: Float[Array, ""] = eqx.field(converter=_scalar, default=3.0)
-    bright_max_m: Float[Array, ""] = eqx.field(converter=_scalar, default=40.0)
+    sigma0_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=-22.0)
+    dynamic_sigma0_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=-jnp.inf)
+    max_range_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=45.0)
+    bright_rcs_dbsm: Float[Array, ""] = eqx.field(converter=as_scalar, default=-10.0)
+    bright_spread_db: Float[Array, ""] = eqx.field(converter=as_scalar, default=6.0)
+    bright_min_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=3.0)
+    bright_max_m: Float[Array, ""] = eqx.field(converter=as_scalar, default=40.0)
 
     def __check_init__(self) -> None:
         if self.angles < 8:
@@ -468,7 +468,7 @@ def simulate_frame(
 def check_scene(radar: Radar, scat: Scatterers) -> None:
     """Reject scatterers whose beat frequency is at or beyond the complex sampling rate."""
     cfg = radar.config
-    if _concrete(cfg.slope_hz_per_s) is None:
+    if concrete_value(cfg.slope_hz_per_s) is None:
         return
     slant, *_ = geometry.line_of_sight(cfg, scat.pos, jnp.arctan2(scat.pos[:, 1], scat.pos[:, 0]))
     cfgmod.check_ranges(cfg, np.asarray(slant), what="scatterer")

@@ -7,7 +7,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from rotsim.cli import main
+from experiments.cli import main
 from rotsim.dataset import load_map
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from estimators import coherent, crb, focus
+from estimators import aperture, coherent, crb
 from rotsim import echoes, maps, signal
 from rotsim.config import RadarConfig
 from rotsim.targets import Car, PointTarget, scene_scatterers
@@ -207,7 +207,7 @@ def test_noise_alone_gives_nothing_and_the_refusals():
     # frames whose every chirp a capture lost hold no measurement: zero, and still nothing
     used = np.where(np.arange(ds.sizes["angle"]) % 50 == 7, 0, CFG.chirps)
     lost = ds.assign(chirps_used=("angle", used))
-    z = focus._moving(lost, bg)
+    z = aperture.moving(lost, bg)
     assert not z[:, used == 0].any() and z[:, used > 0].all()
     assert len(coherent.detect_coherent(lost, radar=RADAR, background=bg)) == 0
     bad: list[tuple[dict[str, Any], str]] = [

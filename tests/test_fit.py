@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from estimators import fit
-from rotsim import config, expected, mapsim
+from estimators import fit, likelihood
+from rotsim import config, dataset, expected, mapsim
 from rotsim.config import RadarConfig
 from rotsim.signal import Radar
 
@@ -35,7 +35,7 @@ def model_map(seed: int) -> tuple:
     """Four receivers' reference maps: the expected map plus Gaussian noise of its variance."""
     radar = Radar(config=CFG)
     targets = expected.MapTargets(range_m=TRUTH[:, 0], angle_deg=TRUTH[:, 1], rcs_dbsm=TRUTH[:, 2])
-    return expected.sample_map(radar, targets, jax.random.key(seed)), radar
+    return mapsim.sample_map(radar, targets, jax.random.key(seed)), radar
 
 
 def to_labels(ds, phys):
@@ -120,8 +120,8 @@ def test_two_starts_on_one_target_keep_it():
 def _final_state(ds, radar, sol, kept):
     """fit_map's step 5 on the rows ``kept`` (range, angle, RCS, log floor) of ``sol``'s map,
     and step 5b's verdict on them."""
-    data, n_rx = fit.map_data(ds)
-    problem = fit.make_problem(
+    data, n_rx = dataset.map_data(ds)
+    problem = likelihood.make_problem(
         radar, sol.mode, sol.window_name, n_rx, None, data.shape, sol.coherent
     )
     phys_r, phys_a = expected.physical_axes(CFG, sol.mode)
@@ -173,7 +173,7 @@ def test_a_second_solve_on_one_target_is_absorbed_and_a_real_neighbour_stays():
 
     truth = np.concatenate([TRUTH, [[8.6, 15.0, -5.0]]])
     targets = expected.MapTargets(range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2])
-    ds2 = expected.sample_map(radar, targets, jax.random.key(12))
+    ds2 = mapsim.sample_map(radar, targets, jax.random.key(12))
     starts2 = pd.DataFrame(to_labels(ds2, truth[:, :2]), columns=["range_m", "angle_deg"])
     sol2 = fit.fit_map(ds2, starts2, radar=radar)
     assert sol2.count == 5 and sol2.dropped == 0
@@ -190,7 +190,7 @@ def test_two_targets_inside_one_beam_are_solved_as_a_pair():
     ds, radar = model_map(seed=11)
     truth = np.concatenate([TRUTH, [[8.1, 33.0, -5.0]]])
     targets = expected.MapTargets(range_m=truth[:, 0], angle_deg=truth[:, 1], rcs_dbsm=truth[:, 2])
-    ds2 = expected.sample_map(radar, targets, jax.random.key(12))
+    ds2 = mapsim.sample_map(radar, targets, jax.random.key(12))
     starts = pd.DataFrame(to_labels(ds2, truth[:, :2]), columns=["range_m", "angle_deg"])
     sol = fit.fit_map(ds2, starts, radar=radar)
     assert sol.count == 5 and sol.fit_ok.all()
@@ -323,11 +323,11 @@ def test_a_target_free_model_with_a_background_is_the_empty_map():
     (without the offset those sat above it by the noise's negative part)."""
     radar = Radar(config=CFG)
     static = expected.MapTargets(range_m=9.0, angle_deg=30.0, rcs_dbsm=0.0)
-    ds = expected.sample_map(radar, static, jax.random.key(41))
-    empty = expected.sample_map(radar, static, jax.random.key(42))
+    ds = mapsim.sample_map(radar, static, jax.random.key(41))
+    empty = mapsim.sample_map(radar, static, jax.random.key(42))
     bg = fit.site_background(ds, empty, radar=radar)
-    values, n_rx = fit.map_data(empty)
-    problem = fit.make_problem(radar, "reference", "hann", n_rx, bg, values.shape)
+    values, n_rx = dataset.map_data(empty)
+    problem = likelihood.make_problem(radar, "reference", "hann", n_rx, bg, values.shape)
     frames, bins = np.arange(values.shape[0]), np.arange(values.shape[1])
     dead = np.array([[10.0, 0.0, fit.DEAD_RCS_DB]])
     mean, _ = problem.window_model(dead, 0.0, frames, bins, np.array([0]))
@@ -341,8 +341,8 @@ def test_a_solve_meets_a_wall_outside_its_window_and_box():
     widened by one beamwidth."""
     radar = Radar(config=CFG)
     ds, _ = model_map(seed=3)
-    values, n_rx = fit.map_data(ds)
-    problem = fit.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
+    values, n_rx = dataset.map_data(ds)
+    problem = likelihood.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
     pr, pa = expected.physical_axes(CFG, "reference")
     frames, bins = np.arange(40, 81), np.arange(30, 39)
     (r_lo, r_hi), (a_lo, a_hi) = (tuple(map(float, x)) for x in problem.window_box(frames, bins))
@@ -374,7 +374,7 @@ def test_a_solve_that_ends_on_its_wall_is_bounded_not_ok_and_keeps_an_honest_sd(
     not the wall's stiffness (which gave 0.001 deg when the covariance held the wall's rows)."""
     radar = Radar(config=CFG)
     targets = expected.MapTargets(range_m=9.1, angle_deg=40.0, rcs_dbsm=0.0)
-    ds = expected.sample_map(radar, targets, jax.random.key(5))
+    ds = mapsim.sample_map(radar, targets, jax.random.key(5))
     start = to_labels(ds, np.array([[9.1, 20.0]]))
     sol = fit.fit_map(
         ds, pd.DataFrame(start, columns=["range_m", "angle_deg"]), radar=radar, window_deg=6.0
@@ -408,8 +408,8 @@ def test_a_weak_target_is_kept_with_a_background():
         angle_deg=np.array([30.0, weak[1]]),
         rcs_dbsm=np.array([0.0, weak[2]]),
     )
-    ds = expected.sample_map(radar, both, jax.random.key(43))
-    empty = expected.sample_map(radar, static, jax.random.key(44))
+    ds = mapsim.sample_map(radar, both, jax.random.key(43))
+    empty = mapsim.sample_map(radar, static, jax.random.key(44))
     sol = fit.fit_map(ds, radar=radar, background=empty)
     got = np.stack([sol.range_m, sol.angle_deg], 1)
     near = (np.abs(got[:, 0] - weak[0]) < 0.2) & (np.abs(got[:, 1] - weak[1]) < 4.0)
@@ -419,7 +419,7 @@ def test_a_weak_target_is_kept_with_a_background():
 
 def test_a_background_from_another_sweep_is_refused_naming_what_differs():
     ds, radar = model_map(seed=1)
-    other = expected.sample_map(
+    other = mapsim.sample_map(
         Radar(config=RadarConfig(frames=160, fov_deg=72.0, chirps=32)),
         expected.MapTargets(range_m=8.0, angle_deg=10.0, rcs_dbsm=0.0),
         jax.random.key(2),
@@ -462,13 +462,13 @@ def test_the_profiled_leakage_phase_is_the_misfits_minimum_with_its_gradient(x64
                 q, _ = np.linalg.qr(rng.normal(size=(2, 2)))
                 g = q @ np.diag([aniso, 1.0]) @ q.T
                 h = rng.normal(size=2) * size * np.sqrt(aniso)
-                u = np.asarray(fit._profile_phase(jnp.asarray(g), jnp.asarray(h)))
+                u = np.asarray(likelihood.profile_phase(jnp.asarray(g), jnp.asarray(h)))
                 assert abs(np.hypot(*u) - 1.0) < 1e-12
                 best = _circle_minimum(g, h)
                 assert abs(np.angle(np.exp(1j * (np.arctan2(u[1], u[0]) - best)))) < 1e-6
                 dh = np.array([1e-3, -2e-3]) * np.sqrt(aniso)
                 grad = jax.jvp(
-                    lambda hh, g=g: fit._profile_phase(jnp.asarray(g), hh),
+                    lambda hh, g=g: likelihood.profile_phase(jnp.asarray(g), hh),
                     (jnp.asarray(h),),
                     (jnp.asarray(dh),),
                 )[1]
@@ -478,7 +478,7 @@ def test_the_profiled_leakage_phase_is_the_misfits_minimum_with_its_gradient(x64
                 fd = 0.5 * turn * np.array([-u[1], u[0]])  # du = dpsi (-sin, cos)
                 np.testing.assert_allclose(np.asarray(grad), fd, atol=0.02 * np.abs(fd).max())
     # no target (a dead one's window): a finite value and gradient
-    out, jac = jax.value_and_grad(lambda hh: fit._profile_phase(jnp.zeros((2, 2)), hh)[0])(
+    out, jac = jax.value_and_grad(lambda hh: likelihood.profile_phase(jnp.zeros((2, 2)), hh)[0])(
         jnp.zeros(2)
     )
     assert np.isfinite(float(out)) and np.all(np.isfinite(np.asarray(jac)))
@@ -487,14 +487,14 @@ def test_the_profiled_leakage_phase_is_the_misfits_minimum_with_its_gradient(x64
 def test_maps_say_whether_their_echoes_beat_with_the_leakage():
     radar = Radar(config=CFG)
     tg = expected.MapTargets(range_m=9.0, angle_deg=10.0, rcs_dbsm=0.0)
-    drawn = expected.sample_map(radar, tg, jax.random.key(0))
-    assert not fit.leakage_coherent(drawn)  # the map-domain simulator adds them in power
-    assert fit.leakage_coherent(drawn.assign_attrs(config='{"radar": {}}'))  # IF or a radar
-    calibrated = expected.sample_map(radar, tg, jax.random.key(0), mode="calibrated")
-    assert not fit.leakage_coherent(calibrated.assign_attrs(config='{"radar": {}}'))
+    drawn = mapsim.sample_map(radar, tg, jax.random.key(0))
+    assert not likelihood.leakage_coherent(drawn)  # the map-domain simulator adds them in power
+    assert likelihood.leakage_coherent(drawn.assign_attrs(config='{"radar": {}}'))  # IF or a radar
+    calibrated = mapsim.sample_map(radar, tg, jax.random.key(0), mode="calibrated")
+    assert not likelihood.leakage_coherent(calibrated.assign_attrs(config='{"radar": {}}'))
     # drawn with the beat: the map says so
     beat = mapsim.simulate_map(radar, tg, jax.random.key(0), noise="gaussian", leakage="coherent")
-    assert fit.leakage_coherent(beat)
+    assert likelihood.leakage_coherent(beat)
     with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):
         fit.fit_map(drawn, leakage="amplitude")
 
@@ -550,8 +550,8 @@ def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
     the live pairs are those of an all-live call."""
     radar = Radar(config=CFG)
     ds, _ = model_map(seed=5)
-    values, n_rx = fit.map_data(ds)
-    problem = fit.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
+    values, n_rx = dataset.map_data(ds)
+    problem = likelihood.make_problem(radar, "reference", "hann", n_rx, None, values.shape)
     pr, pa = expected.physical_axes(CFG, "reference")
     b0 = np.interp(TRUTH[:, 0], pr, np.arange(pr.size))
     f0 = np.interp(TRUTH[:, 1], pa, np.arange(pa.size))
@@ -561,7 +561,7 @@ def test_solves_not_live_are_skipped_and_the_live_ones_keep_their_bits():
     theta[real, 2] = TRUTH[:, 2]
     start = np.concatenate([theta, log_floor[:, None]], axis=1)
     starts = np.stack([start, start + [0.05, 1.0, 1.0, 0.0]], axis=1)
-    weight = fit._all_weights(
+    weight = likelihood.model_weights(
         problem, jnp.asarray(theta), jnp.asarray(log_floor), win_f, win_b, win_n, 0.0
     )
 

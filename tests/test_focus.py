@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from estimators import focus
+from estimators import aperture, focus
 from rotsim import config as cfgmod
 from rotsim import echoes, maps, signal
 from rotsim.config import RadarConfig
@@ -51,7 +51,7 @@ def test_the_steering_is_the_simulators_echo_across_the_beam():
     z = z - profiles(sweep_map(radar, [PointTarget(r0, a0)], key, empty=True))
     b = int(round(r0 / float(cfgmod.range_bin(CFG))))
     frames = np.radians(ds_frames(radar))
-    s = focus._steering(radar, frames, np.radians([a0]), r0, demean=False)[0]
+    s = aperture.steering(radar, frames, np.radians([a0]), r0, demean=False)[0]
     gain = np.abs(s[0])
     beam = gain > 0.3 * gain.max()
     assert beam.sum() > 250

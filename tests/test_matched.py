@@ -12,7 +12,8 @@ from estimators.cfar import detect_cfar
 from rotsim import config as cfgmod
 from rotsim import expected
 from rotsim.config import RadarConfig
-from rotsim.expected import MapTargets, sample_map
+from rotsim.expected import MapTargets
+from rotsim.mapsim import sample_map
 from rotsim.signal import Radar
 
 CFG = RadarConfig(frames=240, fov_deg=120.0, chirps=16)

@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
+from experiments.cli import main
 from rotsim import config as cfgmod
-from rotsim.cli import main
 from rotsim.dataset import load_map
 from rotsim.io import dca1000
 from rotsim.io.dca1000 import CaptureError

@@ -157,7 +157,7 @@ def test_local_run_writes_tidy_tables_and_a_rerun_reuses_every_point(local_run):
 
 
 def test_the_cli_runs_a_grid_and_names_a_bad_key(local_run, tmp_path, capsys):
-    from rotsim.cli import main
+    from experiments.cli import main
 
     grid, out, _ = local_run
     assert main(["sweep", "--grid", str(grid), "--out", str(out), "--quiet"]) == 0

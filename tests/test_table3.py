@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from experiments import metrics
+from experiments.cli import main
 from experiments.table3 import (
     GATE_DEG,
     GATE_M,
@@ -19,7 +20,6 @@ from experiments.table3 import (
     run,
     truth_positions,
 )
-from rotsim.cli import main
 from rotsim.glint import Spread
 from rotsim.pipeline import truth
 

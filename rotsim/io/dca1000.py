@@ -576,7 +576,9 @@ def read_span(
     return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
 
 
-def _file_size(p: Path) -> int:
+def file_size(p: Path) -> int:
+    """The size of capture file ``p`` in bytes, with a clear error where it is missing or not a
+    regular file."""
     try:
         st = p.stat()
     except FileNotFoundError:
@@ -644,7 +646,7 @@ def open_capture(
             raise CaptureError("no capture files given (empty list of paths)")
     fb = frame_nbytes(samples=s, chirps=c, rx=r)
 
-    sizes = [_file_size(p) for p in paths]
+    sizes = [file_size(p) for p in paths]
     for p, n in zip(paths, sizes, strict=True):
         if n == 0:
             raise CaptureError(

@@ -1,10 +1,22 @@
-"""``rotsim`` command line: a thin layer over the functions a notebook calls.
+"""``rotsim`` command line: a thin layer over the functions a notebook calls, the top layer
+(it imports rotsim, estimators and experiments; nothing imports it).
 
     rotsim simulate SCENE --out DIR [--frames N] [--seed S] [--mode reference|calibrated] [--db]
                     [--no-bin] [--profiles]
     rotsim process CAPTURE.bin [CAPTURE_1.bin ...] --out map.nc [--frames N] [--mode ...]
                     [--layout 4lane|2lane] [--config FILE.toml] [--db] [--profiles]
+    rotsim estimate MAP.nc|IMAGE --out detections.csv [--method M] [--background EMPTY.nc]
+                    [--glint LATERAL DEPTH | --no-glint] [--leakage coherent|power] ...
+    rotsim table3 --out DIR [--method M] [--input figure|map] [--cases a b ...] [--background]
+                    [--glint LATERAL DEPTH | --no-glint] [--leakage coherent|power]
+                    [--match measurable|nominal]
     rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
+
+The methods ``M`` are :mod:`estimators.registry`'s. The fits' defaults are the best known
+configuration: a glint prior of a person's size (``--glint 0.035 0.035``; ``--no-glint`` or
+``--glint 0 0`` for none), the leakage's side lobe added coherently (``--leakage power``
+departs) and, in ``table3``, estimates paired with each body's measurable position (``--match
+nominal`` departs). The empty-site ``--background`` needs a second recording and stays opt-in.
 
 Errors in the input are reported in one line naming the problem (exit status 2), never as a
 traceback. JAX's persistent compilation cache (``$ROTSIM_JAX_CACHE``, default
@@ -20,6 +32,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from estimators import registry
 from rotsim import jaxcache
 from rotsim.config import ConfigError
 
@@ -100,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
     e.add_argument(
         "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
+        choices=registry.names(),
         default="morph",
         help="matched: the beam-matched filter (maps only); fit/posterior refine the "
         "detections: the physics model on maps, the local model (estimators.local_fit) on "
@@ -145,6 +158,7 @@ def _parser() -> argparse.ArgumentParser:
         "subtract it, the fit and the posterior hold its static returns in their model",
     )
     _add_glint(e)
+    _add_leakage(e)
     e.add_argument(
         "--pfa",
         type=float,
@@ -158,11 +172,7 @@ def _parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
-    t.add_argument(
-        "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
-        default="morph",
-    )
+    t.add_argument("--method", choices=registry.names(), default="morph")
     t.add_argument(
         "--input",
         choices=("figure", "map"),
@@ -192,20 +202,14 @@ def _parser() -> argparse.ArgumentParser:
         "subtracts it, the fit and the posterior hold it in their model (not with morph)",
     )
     _add_glint(t)
-    t.add_argument(
-        "--leakage",
-        choices=("power", "coherent"),
-        default="power",
-        help="fit, posterior: add each echo and the leakage's side lobe in power (default) or "
-        "in amplitude at the phase that fits best",
-    )
+    _add_leakage(t)
     t.add_argument(
         "--match",
         choices=("nominal", "measurable"),
-        default="nominal",
-        help="pair the estimates with Table 2's positions (default, the paper's ground truth) "
-        "or with each body's measurable range and azimuth (what the radar sees: a car's "
-        "dominant face, about 2 m before its centre)",
+        default="measurable",
+        help="pair the estimates with each body's measurable range and azimuth (default: what "
+        "the radar sees, a car's dominant face about 2 m before its centre) or with Table 2's "
+        "positions (nominal, the paper's ground truth)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -246,9 +250,9 @@ def default_workers() -> int:
 
 
 def _estimate(args: argparse.Namespace) -> int:
-    from rotsim.pipeline import estimate_file
+    from estimators.files import detect_file
 
-    paths = estimate_file(
+    paths = detect_file(
         args.input,
         args.out,
         method=args.method,
@@ -258,7 +262,8 @@ def _estimate(args: argparse.Namespace) -> int:
         value_range=args.value_range,
         corner=args.corner,
         background=args.background,
-        glint=_spread(args.glint),
+        glint=_spread(args),
+        leakage=args.leakage or "default",
         coherent_options={
             k: v for k, v in (("pfa", args.pfa), ("merge_m", args.merge_m)) if v is not None
         },
@@ -271,11 +276,10 @@ def _estimate(args: argparse.Namespace) -> int:
 def _table3(args: argparse.Namespace) -> int:
     from experiments.table3 import run
 
-    source = args.source or ("figure" if args.method == "morph" else "map")
     run(
         args.out,
         method=args.method,
-        source=source,
+        source=args.source,
         cases=args.cases,
         seed=args.seed,
         text_car=args.text_car,
@@ -283,29 +287,53 @@ def _table3(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         workers=args.workers,
         background=args.background,
-        glint=_spread(args.glint),
-        leakage=args.leakage,
+        glint=_spread(args),
+        leakage=args.leakage or "default",
         match=args.match,
     )
     return 0
 
 
 def _add_glint(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
+    glint = parser.add_mutually_exclusive_group()
+    glint.add_argument(
         "--glint",
         nargs=2,
         type=float,
         metavar=("LATERAL", "DEPTH"),
         help="fit, posterior, focus, coherent: a prior on the bodies' size, their scatterers' "
-        "RMS spread across "
-        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
+        "RMS spread across and along the line of sight (m); the 90%% intervals then hold such "
+        "bodies' glint (default 0.035 0.035, a person; 0 0: none, as --no-glint)",
+    )
+    glint.add_argument(
+        "--no-glint",
+        action="store_true",
+        help="fit, posterior, focus, coherent: intervals of the noise alone, no glint prior",
     )
 
 
-def _spread(values: list[float] | None):
+def _add_leakage(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--leakage",
+        choices=("power", "coherent"),
+        default=None,
+        help="fit, posterior, focus, coherent: add each echo and the leakage's side lobe in "
+        "amplitude at the phase that fits best (coherent, default) or in power",
+    )
+
+
+def _spread(args: argparse.Namespace):
+    """The --glint prior: "default" when not given (the method's own, a person's), None for
+    none (--no-glint or --glint 0 0), else a Spread."""
+    if args.no_glint:
+        return None
+    if args.glint is None:
+        return "default"
+    if args.glint == [0.0, 0.0]:
+        return None
     from rotsim.glint import Spread
 
-    return None if values is None else Spread(*values)
+    return Spread(*args.glint)
 
 
 def _sweep(args: argparse.Namespace) -> int:

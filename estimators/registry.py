@@ -1,0 +1,223 @@
+"""The estimators, listed once: what each needs, what it costs and which function runs it.
+
+Every consumer of the method list (the command line's choices, :mod:`experiments.table3`,
+:mod:`experiments.sweep`, :func:`estimators.files.detect_file`) reads it from :data:`METHODS`
+and runs a method through :func:`estimators.detect`, which imports the implementing module only
+when the method runs. A method is one :class:`Method`: its name, a one-line description, a
+rough cost, and a :class:`Route` per kind of input it reads (:data:`INPUTS`): ``map`` (a map
+Dataset, :mod:`rotsim.dataset`), ``profiles`` (a map that carries its complex range profiles)
+or ``image`` (a figure image with its extents, :class:`Image`). A route names the function
+(``"module:function"``, called as ``function(source, **options)``), the column of its table
+that :func:`estimators.detect` reports as ``strength``, and whether its ``range_m`` and
+``angle_deg`` are physical (slant range and azimuth) or the map's own axis labels.
+
+A new estimator is one module with such a function, one :class:`Method` line here, and its
+test. The methods themselves are documented in their modules.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["INPUTS", "METHODS", "Image", "Method", "Route", "get", "names"]
+
+INPUTS = ("map", "profiles", "image")
+
+
+@dataclass(frozen=True)
+class Route:
+    """How a method runs on one kind of input.
+
+    Parameters
+    ----------
+    function : str
+        ``"module:function"``; called as ``function(source, **options)`` and returning a
+        DataFrame with ``range_m`` and ``angle_deg``.
+    strength : str
+        The column of that table :func:`estimators.detect` copies into ``strength``.
+    physical : bool
+        True where ``range_m`` and ``angle_deg`` are the physical slant range and azimuth,
+        False where they are read off the map's axis labels
+        (:func:`rotsim.expected.labels_to_physical` converts them).
+    needs : tuple of str
+        What an :class:`Image` must carry beyond its extents (``value_range``: the fits).
+    """
+
+    function: str
+    strength: str
+    physical: bool
+    needs: tuple[str, ...] = ()
+
+    def load(self) -> Callable[..., Any]:
+        """The implementing function (its module imported now, not before)."""
+        module, _, name = self.function.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+
+@dataclass(frozen=True)
+class Method:
+    """One estimator: its name, a one-line description, a rough cost and its routes.
+
+    Examples
+    --------
+    >>> from estimators import registry
+    >>> registry.get("matched").inputs
+    ('map',)
+    """
+
+    name: str
+    description: str
+    cost: str
+    routes: Mapping[str, Route] = field(default_factory=dict)
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The kinds of input it reads, of :data:`INPUTS`."""
+        return tuple(self.routes)
+
+    def takes(self, option: str, kinds: Sequence[str] = ("map", "profiles")) -> bool:
+        """Whether its function for any of ``kinds`` takes the keyword ``option`` (its module
+        is imported to read the signature)."""
+        return any(
+            option in inspect.signature(self.routes[k].load()).parameters
+            for k in kinds
+            if k in self.routes
+        )
+
+
+@dataclass(frozen=True)
+class Image:
+    """A figure image (or one per receiver) and the values at its plot box's edges.
+
+    Parameters
+    ----------
+    paths : sequence of str or path
+        PNG or JPEG files; several are one figure per receiver (the morphological method
+        votes over them, the others read the first).
+    range_extent, angle_extent : (float, float)
+        Range at the box's left and right edges, angle at its top and bottom.
+    value_range : (float, float) or None
+        The colour bar's bottom and top values (dB): the fits need them.
+    """
+
+    paths: tuple[str, ...]
+    range_extent: tuple[float, float]
+    angle_extent: tuple[float, float]
+    value_range: tuple[float, float] | None = None
+
+    @classmethod
+    def of(
+        cls,
+        paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+        range_extent: Sequence[float],
+        angle_extent: Sequence[float],
+        value_range: Sequence[float] | None = None,
+    ) -> Image:
+        """An Image from one path or several, with the extents as pairs of floats."""
+        many = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
+        return cls(
+            paths=tuple(str(p) for p in many),
+            range_extent=(float(range_extent[0]), float(range_extent[1])),
+            angle_extent=(float(angle_extent[0]), float(angle_extent[1])),
+            value_range=None
+            if value_range is None
+            else (float(value_range[0]), float(value_range[1])),
+        )
+
+    def to_map(self):
+        """The first image read as a map Dataset (:func:`rotsim.io.figure.read_figure`)."""
+        from rotsim.io.figure import read_figure
+
+        return read_figure(
+            self.paths[0],
+            range_extent=self.range_extent,
+            angle_extent=self.angle_extent,
+            value_range=self.value_range,
+        )
+
+
+_REFINE = "estimators.refine"
+_LOCAL = "estimators.local_fit"
+METHODS: tuple[Method, ...] = (
+    Method(
+        "morph",
+        "the paper's method: threshold, morphology and centroids per receiver, voted",
+        "under a second",
+        {
+            "map": Route("estimators.morph:detect_map", "area_px", False),
+            "image": Route("estimators.morph:detect_figure", "area_px", False),
+        },
+    ),
+    Method(
+        "cfar",
+        "CFAR on the receivers' mean map, the cells over threshold grouped",
+        "under a second",
+        {
+            "map": Route("estimators.cfar:detect_cfar", "peak_power", False),
+            "image": Route("estimators.cfar:detect_figure", "peak_power", False),
+        },
+    ),
+    Method(
+        "matched",
+        "the beam-matched filter: a point target's response correlated with the map",
+        "seconds",
+        {"map": Route("estimators.matched:detect_matched", "z", False)},
+    ),
+    Method(
+        "fit",
+        "the physics model fitted to each detection's window (images: a local model)",
+        "tens of seconds a map (the first run compiles)",
+        {
+            "map": Route(f"{_REFINE}:refine_fit", "rcs_dbsm", True),
+            "image": Route(f"{_LOCAL}:detect_fit", "peak_db", False, ("value_range",)),
+        },
+    ),
+    Method(
+        "posterior",
+        "the fit's parameters sampled by emcee: posterior SDs and highest-density intervals",
+        "minutes a map",
+        {
+            "map": Route(f"{_REFINE}:refine_posterior", "rcs_dbsm", True),
+            "image": Route(f"{_LOCAL}:detect_posterior", "peak_db", False, ("value_range",)),
+        },
+    ),
+    Method(
+        "focus",
+        "the fit, its azimuths focused by the rotor arm's synthetic aperture",
+        "the fit's, and seconds",
+        {"profiles": Route(f"{_REFINE}:refine_focus", "rcs_dbsm", True)},
+    ),
+    Method(
+        "coherent",
+        "the focus, and the targets the profiles' phase detects that the map misses",
+        "the fit's, and seconds to a minute",
+        {"profiles": Route(f"{_REFINE}:refine_coherent", "rcs_dbsm", True)},
+    ),
+)
+
+
+def names(input: str | None = None) -> tuple[str, ...]:
+    """The methods' names, in :data:`METHODS`' order; ``input``: those that read it.
+
+    Examples
+    --------
+    >>> from estimators import registry
+    >>> registry.names("profiles")
+    ('focus', 'coherent')
+    """
+    if input is not None and input not in INPUTS:
+        raise ValueError(f"input is {input!r}, expected one of {INPUTS}")
+    return tuple(m.name for m in METHODS if input is None or input in m.routes)
+
+
+def get(name: str) -> Method:
+    """The method called ``name``, or a ValueError naming it and the methods there are."""
+    for m in METHODS:
+        if m.name == name:
+            return m
+    raise ValueError(f"method is {name!r}, expected one of {names()}")

@@ -23,7 +23,7 @@ The schema (:data:`COLUMNS` first, in this order, then the method's own columns)
   column copied into ``strength`` stays there too.
 
 ``frame.attrs["columns"]`` lists the method's own table's columns in its own order, so
-``frame[frame.attrs["columns"]]`` is that table as the method's function returned it.
+:func:`method_table` gives that table back as the method's function returned it.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import xarray as xr
 from estimators import registry
 from estimators.registry import Image
 
-__all__ = ["COLUMNS", "UNCERTAINTY_COLUMNS", "detect", "input_kind"]
+__all__ = ["COLUMNS", "UNCERTAINTY_COLUMNS", "detect", "input_kind", "method_table", "unify"]
 
 COLUMNS = ("range_m", "angle_deg", "strength", "method")
 UNCERTAINTY_COLUMNS = ("range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi")
@@ -58,9 +58,10 @@ def input_kind(source: Any, method: str) -> str:
         if "profiles" in m.routes:
             if "profile" not in source:
                 raise ValueError(
-                    f"method {method!r} reads a map with complex range profiles, and this map "
-                    "has none: expected one made with profiles (`rotsim simulate --profiles`, "
-                    "`rotsim process --profiles`, rotsim.maps.range_angle_map(profiles=True))"
+                    f"method {method!r} reads a map with its complex range profiles, and this "
+                    "map has no complex range profiles: expected one made with them (`rotsim "
+                    "simulate --profiles`, `rotsim process --profiles`, "
+                    "rotsim.maps.range_angle_map(profiles=True))"
                 )
             return "profiles"
         kind = "map"
@@ -189,3 +190,12 @@ def unify(native: pd.DataFrame, method: str, route: registry.Route) -> pd.DataFr
     frame = pd.concat([frame, native[rest]], axis=1) if rest else frame
     frame.attrs["columns"] = list(native.columns)
     return frame
+
+
+def method_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """The method's own table from :func:`detect`'s: its columns in its order
+    (``frame.attrs["columns"]``), the values as its function returned them."""
+    columns = frame.attrs.get("columns")
+    if columns is None:
+        raise ValueError("frame has no attrs['columns']: expected a table from estimators.detect")
+    return pd.DataFrame(frame.loc[:, list(columns)])

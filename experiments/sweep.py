@@ -468,6 +468,7 @@ def _estimate(name: str, ds, radar, key) -> tuple[np.ndarray, Any]:
     glint prior and the leakage added in power: the sweep's maps are the map domain's, which
     adds the leakage in power, and its intervals are the noise's."""
     from estimators import detect
+    from estimators.interface import method_table
     from estimators.posterior import ChainTooShortWarning
     from rotsim.expected import labels_to_physical
 
@@ -477,7 +478,7 @@ def _estimate(name: str, ds, radar, key) -> tuple[np.ndarray, Any]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ChainTooShortWarning)
         det = detect(ds, name, **options)
-    det = det[det.attrs["columns"]]
+    det = method_table(det)
     est = det[["range_m", "angle_deg"]].to_numpy(float)
     if not m.routes["map"].physical:
         est = labels_to_physical(ds, est)

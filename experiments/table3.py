@@ -166,6 +166,7 @@ def estimate(
     methods that take one); ``key``: the estimators' random key (the posterior's chains);
     ``glint`` and ``leakage``: the fits' options, :data:`DEFAULT` for the method's own."""
     from estimators import detect, registry
+    from estimators.interface import method_table
 
     m = registry.get(method)
     options: dict = {}
@@ -182,7 +183,7 @@ def estimate(
         options["key"] = key
     if source == "map":
         det = detect(ds, method, **options)
-        return det[det.attrs["columns"]]
+        return method_table(det)
     range_extent, angle_extent = plot_extents(ds)
     paths = []
     for rx in range(ds.sizes["rx"]):
@@ -192,7 +193,7 @@ def estimate(
     det = detect(
         [str(p) for p in paths], method, range_extent=range_extent, angle_extent=angle_extent
     )
-    return det[det.attrs["columns"]]
+    return method_table(det)
 
 
 def _fits(option: str) -> str:

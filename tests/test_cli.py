@@ -77,7 +77,8 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     ds, _ = model_map(seed=31)
     save_map(ds, tmp_path / "m.nc")
     out = tmp_path / "det.csv"
-    assert main(["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--out", str(out)]) == 0
+    args = ["estimate", str(tmp_path / "m.nc"), "--method", "fit", "--no-glint"]
+    assert main([*args, "--out", str(out)]) == 0
     det = pd.read_csv(out)
     for col in (
         "range_m",

@@ -6,8 +6,13 @@ Stages, each in its own process so its peak memory (max RSS) is its own:
   process      read an 800-frame 4-Rx capture by memory map in chunks and make the reference map
   simulate     simulate table2:e in full and make its map (no file written)
   draws        the random draws of that simulation alone (the same keys, the same shapes)
+  whole        the whole process, timed from outside: ``rotsim process CAPTURE --out map.nc``
+               (interpreter, imports, compilation cache read, processing, the NetCDF written;
+               the cache warmed by one untimed run first) against a python process that
+               imports numpy, makes the same map and saves it (``.npy``)
 Goals (2 CPU cores): processing >= 3x faster than numpy; simulate+map within 1.5x of the draws
-alone; peak memory under 2 GB. Prints a table of times and ratios, and writes it as CSV.
+alone; the whole process >= 1.25x faster than numpy's; peak memory under 2 GB. Prints a table
+of times and ratios, and writes it as CSV.
 """
 
 from __future__ import annotations
@@ -39,6 +44,44 @@ def _make_capture(path: Path, frames: int) -> None:
     with open(path, "wb") as f:
         for _ in range(frames):
             f.write(rng.integers(-2000, 2000, per, dtype=np.int16).tobytes())
+
+
+NUMPY_WHOLE = """
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, {here!r})
+import numpy_baseline as nb
+
+parts = nb.read_chunks(Path({capture!r}), samples=256, chirps=128, rx=4, chunk={chunk})
+np.save({out!r}, np.concatenate([nb.reference_profiles(x) for x in parts]))
+"""
+
+
+def whole(impl: str, chunk: int, capture: str, tmp: str) -> dict:
+    """The whole process's wall time, from outside (see the module docstring)."""
+    env = {**os.environ, "ROTSIM_JAX_CACHE": str(Path(tmp) / "jax-cache")}
+    if impl == "jax":
+        out = str(Path(tmp) / "map.nc")
+        cmd = [sys.executable, "-m", "experiments.cli", "process", capture, "--out", out]
+        cmd += ["--chunk", str(chunk), "--quiet"]
+        subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the cache
+    else:
+        code = NUMPY_WHOLE.format(
+            here=str(HERE), capture=capture, chunk=chunk, out=str(Path(tmp) / "map.npy")
+        )
+        cmd = [sys.executable, "-c", code]
+    err = Path(tmp) / f"whole-{impl}.err"
+    with open(err, "wb") as stderr:
+        t = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=stderr)
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak memory
+        seconds = time.perf_counter() - t
+    if os.waitstatus_to_exitcode(status):
+        raise RuntimeError(f"{' '.join(cmd[:4])} failed: {err.read_text()}")
+    return {"seconds": seconds, "rss_mb": usage.ru_maxrss / 1024.0}
 
 
 def stage(name: str, impl: str, frames: int, chunk: int, capture: str) -> dict:
@@ -128,6 +171,8 @@ def main() -> int:
         capture = Path(tmp) / "adc_data.bin"
         _make_capture(capture, args.frames)
         rows = {}
+        for impl in ("jax", "numpy"):
+            rows[("whole", impl)] = whole(impl, args.chunk, str(capture), tmp)
         for name, impl in [
             ("process", "jax"),
             ("process", "numpy"),
@@ -168,6 +213,7 @@ def main() -> int:
     proc = rows[("process", "numpy")]["seconds"] / rows[("process", "jax")]["seconds"]
     simr = rows[("simulate", "jax")]["seconds"] / rows[("draws", "jax")]["seconds"]
     simn = rows[("simulate", "numpy")]["seconds"] / rows[("simulate", "jax")]["seconds"]
+    whole_x = rows[("whole", "numpy")]["seconds"] / rows[("whole", "jax")]["seconds"]
     peak = max(r["rss_mb"] for r in rows.values())
     print(f"device: {device}, {os.cpu_count()} cores, {args.frames} frames, chunk {args.chunk}")
     print(f"{'stage':10s} {'impl':6s} {'seconds':>9s} {'peak MB':>9s}")
@@ -182,6 +228,10 @@ def main() -> int:
         f"(goal <= 1.5x: {'met' if simr <= 1.5 else 'MISSED'})"
     )
     print(f"simulate+map speed-up over numpy: {simn:.2f}x")
+    print(
+        f"whole process speed-up over numpy: {whole_x:.2f}x "
+        f"(goal >= 1.25x: {'met' if whole_x >= 1.25 else 'MISSED'})"
+    )
     print(f"peak memory: {peak:.0f} MB (goal < 2048 MB: {'met' if peak < 2048 else 'MISSED'})")
     with open(args.out / "bench_pipeline.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(table[0]))

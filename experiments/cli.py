@@ -19,8 +19,8 @@ departs) and, in ``table3``, estimates paired with each body's measurable positi
 nominal`` departs). The empty-site ``--background`` needs a second recording and stays opt-in.
 
 Errors in the input are reported in one line naming the problem (exit status 2), never as a
-traceback. JAX's persistent compilation cache (``$ROTSIM_JAX_CACHE``, default
-``~/.cache/rotsim/jax``) makes a second run skip compilation.
+traceback. A command imports only the modules it runs. JAX's persistent compilation cache
+(``$ROTSIM_JAX_CACHE``, default ``~/.cache/rotsim/jax``) makes a second run skip compilation.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from pathlib import Path
 
 from estimators import registry
 from rotsim import jaxcache
-from rotsim.config import ConfigError
 
 
 def _positive(text: str) -> int:
@@ -388,6 +387,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _process(args: argparse.Namespace) -> int:
     from rotsim import config as cfgmod
+    from rotsim.config import ConfigError
     from rotsim.dataset import save_map
     from rotsim.pipeline import process_capture
 
@@ -433,6 +433,7 @@ def _process(args: argparse.Namespace) -> int:
 
 
 def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
+    from rotsim.config import ConfigError
     from rotsim.dataset import save_map
     from rotsim.io.packets import PACKET_BYTES
     from rotsim.io.setup import read_setup

@@ -11,23 +11,20 @@ import os
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
 import xarray as xr
 
 from rotsim import config as cfgmod
-from rotsim import echoes as echomod
-from rotsim import maps, signal
-from rotsim.atomic import write_text
-from rotsim.dataset import save_map
+from rotsim import maps
 from rotsim.io import dca1000
 from rotsim.io.packets import HEADER_BYTES, PACKET_BYTES, DroppedPacketsWarning, read_packets
-from rotsim.io.setup import CaptureSetup, decode_words, write_setup
-from rotsim.render import render_figure
-from rotsim.scene import Scene, truth_toml
-from rotsim.targets import scene_scatterers
+from rotsim.io.setup import CaptureSetup, decode_words
+
+if TYPE_CHECKING:
+    from rotsim.scene import Scene
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +40,11 @@ class Truth:
 
 
 def truth(scene: Scene) -> Truth:
+    """Each target's name, kind, Table-2 position and measurable range and azimuth
+    (:func:`rotsim.echoes.measurable`)."""
+    from rotsim import echoes as echomod
+    from rotsim.targets import scene_scatterers
+
     scat = scene_scatterers(list(scene.targets))
     mr, ma = echomod.measurable(scene.radar.config, scene.radar.beam, scat)
     return Truth(
@@ -79,6 +81,14 @@ def simulate_scene(
     The IF is streamed chunk by chunk into the capture file and the map, so memory stays bounded.
     ``profiles``: map.nc also keeps each frame's complex range profile (for the focus).
     """
+    from rotsim import signal
+    from rotsim.atomic import write_text
+    from rotsim.dataset import save_map
+    from rotsim.io.setup import write_setup
+    from rotsim.render import render_figure
+    from rotsim.scene import truth_toml
+    from rotsim.targets import scene_scatterers
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     radar = scene.radar

@@ -465,8 +465,25 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
     return 0
 
 
+# the commands that make or read maps and never use dask (the sweep's workers do)
+WITHOUT_DASK = ("simulate", "process", "estimate")
+
+
+def _keep_dask_out() -> None:
+    """Keep dask from being imported by this process: xarray imports it, and writing a file
+    dask.distributed, only to ask whether the arrays are dask's, and a map's never are. That is
+    most of a second of the command's start-up (dask, distributed, tornado, scipy's fftpack).
+    Only for a process that is the command (xarray caches the answer)."""
+    if "dask" not in sys.modules:
+        sys.modules["dask"] = None  # type: ignore[assignment]  # import dask: ImportError
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; ``argv`` defaults to the process's own (the ``rotsim`` command),
+    and a call with it is taken to be the whole process (see :func:`_keep_dask_out`)."""
     args = _parser().parse_args(argv)
+    if argv is None and args.command in WITHOUT_DASK:
+        _keep_dask_out()
     jaxcache.enable()
     try:
         commands = {

@@ -218,7 +218,7 @@ def _as_map(cfg, values: np.ndarray, mode: str, window_name: str, leakage: str) 
             "radar": cfgmod.to_dict(cfg),
             "window": window_name if mode == "calibrated" else None,
             "simulator": "map-domain",
-            "leakage": leakage,  # how its echoes and the leakage add (fit.leakage_coherent)
+            "leakage": leakage,  # how its echoes and the leakage add (the fit reads it)
         },
     )
 

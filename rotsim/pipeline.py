@@ -57,10 +57,28 @@ def truth(scene: Scene) -> Truth:
     )
 
 
+class _NoProgress:
+    """What a disabled progress bar does: nothing (and tqdm is not imported for it)."""
+
+    def __enter__(self) -> _NoProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def update(self, n: int = 1) -> None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
 def _progress(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return _NoProgress()
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="frame", desc=desc, disable=not enabled, leave=False)
+    return tqdm(total=total, unit="frame", desc=desc, leave=False)
 
 
 def simulate_scene(

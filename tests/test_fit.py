@@ -329,7 +329,7 @@ def test_a_target_free_model_with_a_background_is_the_empty_map():
     values, n_rx = dataset.map_data(empty)
     problem = likelihood.make_problem(radar, "reference", "hann", n_rx, bg, values.shape)
     frames, bins = np.arange(values.shape[0]), np.arange(values.shape[1])
-    dead = np.array([[10.0, 0.0, fit.DEAD_RCS_DB]])
+    dead = np.array([[10.0, 0.0, likelihood.DEAD_RCS_DB]])
     mean, _ = problem.window_model(dead, 0.0, frames, bins, np.array([0]))
     np.testing.assert_allclose(np.asarray(mean), values, rtol=2e-5, atol=1e-7)
     assert np.mean(bg.offset < 0) > 0.3  # the empty map under the floor's mean: about half
@@ -349,9 +349,9 @@ def test_a_solve_meets_a_wall_outside_its_window_and_box():
     assert (r_lo, r_hi) == pytest.approx((pr[30], pr[38]), rel=1e-5)
     span = pa[80] - pa[40]
     assert (a_lo, a_hi) == pytest.approx((pa[40] - span / 4, pa[80] + span / 4), rel=1e-4)
-    lo, hi = fit.angle_box(radar)
-    assert lo == pytest.approx(CFG.start_deg - fit.beamwidth_deg(radar))
-    assert hi == pytest.approx(CFG.start_deg + CFG.fov_deg + fit.beamwidth_deg(radar))
+    lo, hi = likelihood.angle_box(radar)
+    assert lo == pytest.approx(CFG.start_deg - likelihood.beamwidth_deg(radar))
+    assert hi == pytest.approx(CFG.start_deg + CFG.fov_deg + likelihood.beamwidth_deg(radar))
     theta = np.array([[float(pr[34]), float(pa[60]), 0.0]])
     data = values[np.ix_(frames, bins)]
     args = (jnp.asarray(theta), 0, frames, bins, np.array([0]), data, np.ones_like(data))

@@ -68,6 +68,7 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
 
     import pandas as pd
 
+    from estimators.interface import COLUMNS, UNCERTAINTY_COLUMNS
     from rotsim.dataset import save_map
     from rotsim.expected import labels_to_physical
 
@@ -136,7 +137,7 @@ def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
     args = ["estimate", str(tmp_path / "m.nc"), "--method", "matched"]
     assert main([*args, "--out", str(tmp_path / "mf.csv")]) == 0
     mf = pd.read_csv(tmp_path / "mf.csv")
-    assert list(mf.columns) == ["range_m", "angle_deg", "z", "offset_bins"]
+    assert list(mf.columns) == [*COLUMNS, *UNCERTAINTY_COLUMNS, "z", "offset_bins"]
     phys = labels_to_physical(still, mf[["range_m", "angle_deg"]].to_numpy())
     for r, a, _ in TRUTH:
         assert ((abs(phys[:, 0] - r) < 0.3) & (abs(phys[:, 1] - a) < 3.0)).any(), (r, a, mf)

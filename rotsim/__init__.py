@@ -52,7 +52,28 @@ _LAZY = {
     "Person": "rotsim.targets",
     "PointTarget": "rotsim.targets",
 }
-__all__ = [*_LAZY, "__version__"]
+__all__ = [
+    "AbstractBeam",
+    "CosineBeam",
+    "GaussianBeam",
+    "TabulatedBeam",
+    "default_beam",
+    "ConfigError",
+    "RadarConfig",
+    "load_map",
+    "make_map",
+    "save_map",
+    "range_angle_map",
+    "load_scene",
+    "Clutter",
+    "Leakage",
+    "Radar",
+    "simulate",
+    "Car",
+    "Drone",
+    "Person",
+    "PointTarget",
+]
 
 
 def __getattr__(name: str) -> Any:

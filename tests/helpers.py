@@ -8,7 +8,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from rotsim import expected, maps, signal
+from rotsim import expected, maps, mapsim, signal
 from rotsim.beam import GaussianBeam
 from rotsim.config import RadarConfig, range_bin
 from rotsim.targets import PointTarget, scene_scatterers
@@ -73,7 +73,7 @@ def model_map(seed: int) -> tuple:
     targets = expected.MapTargets(
         range_m=FIT_TRUTH[:, 0], angle_deg=FIT_TRUTH[:, 1], rcs_dbsm=FIT_TRUTH[:, 2]
     )
-    return expected.sample_map(radar, targets, jax.random.key(seed)), radar
+    return mapsim.sample_map(radar, targets, jax.random.key(seed)), radar
 
 
 def to_labels(ds, phys):

@@ -1,4 +1,5 @@
-"""``rotsim`` command line: a thin layer over the functions a notebook calls.
+"""``rotsim`` command line: a thin layer over the functions a notebook calls, the top layer
+(it imports rotsim, estimators and experiments; nothing imports it).
 
 Usage::
 
@@ -6,11 +7,22 @@ Usage::
                     [--no-bin] [--profiles]
     rotsim process CAPTURE.bin [CAPTURE_1.bin ...] --out map.nc [--frames N] [--mode ...]
                     [--layout 4lane|2lane] [--config FILE.toml] [--db] [--profiles]
+    rotsim estimate MAP.nc|IMAGE --out detections.csv [--method M] [--background EMPTY.nc]
+                    [--glint LATERAL DEPTH | --no-glint] [--leakage coherent|power] ...
+    rotsim table3 --out DIR [--method M] [--input figure|map] [--cases a b ...] [--background]
+                    [--glint LATERAL DEPTH | --no-glint] [--leakage coherent|power]
+                    [--match measurable|nominal]
     rotsim sweep --grid sweep.toml --out DIR [--workers N | --scheduler ADDRESS] [--exact]
 
+The methods ``M`` are :mod:`estimators.registry`'s. The fits' defaults are the best known
+configuration: a glint prior of a person's size (``--glint 0.035 0.035``; ``--no-glint`` or
+``--glint 0 0`` for none), the leakage's side lobe added coherently (``--leakage power``
+departs) and, in ``table3``, estimates paired with each body's measurable position (``--match
+nominal`` departs). The empty-site ``--background`` needs a second recording and stays opt-in.
+
 Errors in the input are reported in one line naming the problem (exit status 2), never as a
-traceback. JAX's persistent compilation cache (``$ROTSIM_JAX_CACHE``, default
-``~/.cache/rotsim/jax``) makes a second run skip compilation.
+traceback. A command imports only the modules it runs. JAX's persistent compilation cache
+(``$ROTSIM_JAX_CACHE``, default ``~/.cache/rotsim/jax``) makes a second run skip compilation.
 """
 
 from __future__ import annotations
@@ -22,8 +34,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+from estimators import registry
 from rotsim import jaxcache
-from rotsim.config import ConfigError
 
 
 def _positive(text: str) -> int:
@@ -102,7 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("input", type=Path, help="map.nc, or an image (PNG/JPEG) with the extents")
     e.add_argument(
         "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
+        choices=registry.names(),
         default="morph",
         help="matched: the beam-matched filter (maps only); fit/posterior refine the "
         "detections: the physics model on maps, the local model (estimators.local_fit) on "
@@ -147,6 +159,7 @@ def _parser() -> argparse.ArgumentParser:
         "subtract it, the fit and the posterior hold its static returns in their model",
     )
     _add_glint(e)
+    _add_leakage(e)
     e.add_argument(
         "--pfa",
         type=float,
@@ -160,11 +173,7 @@ def _parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("table3", help="reproduce Table 3 from synthetic Table 2 scenes")
     t.add_argument("--out", required=True, type=Path, help="output folder")
-    t.add_argument(
-        "--method",
-        choices=("morph", "cfar", "matched", "fit", "posterior", "focus", "coherent"),
-        default="morph",
-    )
+    t.add_argument("--method", choices=registry.names(), default="morph")
     t.add_argument(
         "--input",
         choices=("figure", "map"),
@@ -194,20 +203,14 @@ def _parser() -> argparse.ArgumentParser:
         "subtracts it, the fit and the posterior hold it in their model (not with morph)",
     )
     _add_glint(t)
-    t.add_argument(
-        "--leakage",
-        choices=("power", "coherent"),
-        default="power",
-        help="fit, posterior: add each echo and the leakage's side lobe in power (default) or "
-        "in amplitude at the phase that fits best",
-    )
+    _add_leakage(t)
     t.add_argument(
         "--match",
         choices=("nominal", "measurable"),
-        default="nominal",
-        help="pair the estimates with Table 2's positions (default, the paper's ground truth) "
-        "or with each body's measurable range and azimuth (what the radar sees: a car's "
-        "dominant face, about 2 m before its centre)",
+        default="measurable",
+        help="pair the estimates with each body's measurable range and azimuth (default: what "
+        "the radar sees, a car's dominant face about 2 m before its centre) or with Table 2's "
+        "positions (nominal, the paper's ground truth)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -248,9 +251,9 @@ def default_workers() -> int:
 
 
 def _estimate(args: argparse.Namespace) -> int:
-    from rotsim.pipeline import estimate_file
+    from estimators.files import detect_file
 
-    paths = estimate_file(
+    paths = detect_file(
         args.input,
         args.out,
         method=args.method,
@@ -260,7 +263,8 @@ def _estimate(args: argparse.Namespace) -> int:
         value_range=args.value_range,
         corner=args.corner,
         background=args.background,
-        glint=_spread(args.glint),
+        glint=_spread(args),
+        leakage=args.leakage or "default",
         coherent_options={
             k: v for k, v in (("pfa", args.pfa), ("merge_m", args.merge_m)) if v is not None
         },
@@ -273,11 +277,10 @@ def _estimate(args: argparse.Namespace) -> int:
 def _table3(args: argparse.Namespace) -> int:
     from experiments.table3 import run
 
-    source = args.source or ("figure" if args.method == "morph" else "map")
     run(
         args.out,
         method=args.method,
-        source=source,
+        source=args.source,
         cases=args.cases,
         seed=args.seed,
         text_car=args.text_car,
@@ -285,29 +288,53 @@ def _table3(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         workers=args.workers,
         background=args.background,
-        glint=_spread(args.glint),
-        leakage=args.leakage,
+        glint=_spread(args),
+        leakage=args.leakage or "default",
         match=args.match,
     )
     return 0
 
 
 def _add_glint(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
+    glint = parser.add_mutually_exclusive_group()
+    glint.add_argument(
         "--glint",
         nargs=2,
         type=float,
         metavar=("LATERAL", "DEPTH"),
         help="fit, posterior, focus, coherent: a prior on the bodies' size, their scatterers' "
-        "RMS spread across "
-        "and along the line of sight (m); the 90%% intervals then hold such bodies' glint",
+        "RMS spread across and along the line of sight (m); the 90%% intervals then hold such "
+        "bodies' glint (default 0.035 0.035, a person; 0 0: none, as --no-glint)",
+    )
+    glint.add_argument(
+        "--no-glint",
+        action="store_true",
+        help="fit, posterior, focus, coherent: intervals of the noise alone, no glint prior",
     )
 
 
-def _spread(values: list[float] | None):
+def _add_leakage(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--leakage",
+        choices=("power", "coherent"),
+        default=None,
+        help="fit, posterior, focus, coherent: add each echo and the leakage's side lobe in "
+        "amplitude at the phase that fits best (coherent, default) or in power",
+    )
+
+
+def _spread(args: argparse.Namespace):
+    """The --glint prior: "default" when not given (the method's own, a person's), None for
+    none (--no-glint or --glint 0 0), else a Spread."""
+    if args.no_glint:
+        return None
+    if args.glint is None:
+        return "default"
+    if args.glint == [0.0, 0.0]:
+        return None
     from rotsim.glint import Spread
 
-    return None if values is None else Spread(*values)
+    return Spread(*args.glint)
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -362,6 +389,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _process(args: argparse.Namespace) -> int:
     from rotsim import config as cfgmod
+    from rotsim.config import ConfigError
     from rotsim.dataset import save_map
     from rotsim.pipeline import process_capture
 
@@ -407,6 +435,7 @@ def _process(args: argparse.Namespace) -> int:
 
 
 def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
+    from rotsim.config import ConfigError
     from rotsim.dataset import save_map
     from rotsim.io.packets import PACKET_BYTES
     from rotsim.io.setup import read_setup
@@ -438,8 +467,25 @@ def _process_setup(args: argparse.Namespace, cfg, paths: list[str]) -> int:
     return 0
 
 
+# the commands that make or read maps and never use dask (the sweep's workers do)
+WITHOUT_DASK = ("simulate", "process", "estimate")
+
+
+def _keep_dask_out() -> None:
+    """Keep dask from being imported by this process: xarray imports it, and writing a file
+    dask.distributed, only to ask whether the arrays are dask's, and a map's never are. That is
+    most of a second of the command's start-up (dask, distributed, tornado, scipy's fftpack).
+    Only for a process that is the command (xarray caches the answer)."""
+    if "dask" not in sys.modules:
+        sys.modules["dask"] = None  # type: ignore[assignment]  # import dask: ImportError
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; ``argv`` defaults to the process's own (the ``rotsim`` command),
+    and a call with it is taken to be the whole process (see :func:`_keep_dask_out`)."""
     args = _parser().parse_args(argv)
+    if argv is None and args.command in WITHOUT_DASK:
+        _keep_dask_out()
     jaxcache.enable()
     try:
         commands = {

@@ -63,17 +63,13 @@ def test_process_rejects_partial_frames_and_writes_nothing(tmp_path, capsys):
 
 
 def test_estimate_with_the_fit_writes_uncertainties(tmp_path, capsys):
-    import sys
-    from pathlib import Path
-
     import pandas as pd
+    from helpers import FIT_TRUTH as TRUTH
+    from helpers import model_map
 
     from estimators.interface import COLUMNS, UNCERTAINTY_COLUMNS
     from rotsim.dataset import save_map
     from rotsim.expected import labels_to_physical
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_fit import TRUTH, model_map
 
     ds, _ = model_map(seed=31)
     save_map(ds, tmp_path / "m.nc")

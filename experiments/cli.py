@@ -212,13 +212,21 @@ def _parser() -> argparse.ArgumentParser:
         "the radar sees, a car's dominant face about 2 m before its centre) or with Table 2's "
         "positions (nominal, the paper's ground truth)",
     )
+    t.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="also write the run's results page (commit, date, machine, command, tables, "
+        "figures) into DIR and rebuild its index (the documentation's: docs/results)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     w = sub.add_parser(
         "sweep",
         help="a parameter sweep from a TOML grid (resumable; local or on Dask)",
         description="Simulate, estimate and score every point of a grid; a rerun computes only "
-        "what is missing. See experiments/sweep.py for the grid format.",
+        "what is missing. The grid has a scene file's tables and keys (the documentation's "
+        "File formats page).",
     )
     w.add_argument("--grid", required=True, type=Path, help="the grid (TOML)")
     w.add_argument("--out", required=True, type=Path, help="output folder (resumed if present)")
@@ -275,8 +283,11 @@ def _estimate(args: argparse.Namespace) -> int:
 
 
 def _table3(args: argparse.Namespace) -> int:
+    import time
+
     from experiments.table3 import run
 
+    start = time.perf_counter()
     run(
         args.out,
         method=args.method,
@@ -292,6 +303,17 @@ def _table3(args: argparse.Namespace) -> int:
         leakage=args.leakage or "default",
         match=args.match,
     )
+    if args.report is not None:
+        from experiments.report import write_table3_report
+
+        page = write_table3_report(
+            args.out,
+            args.report,
+            command=["rotsim", *args.argv],
+            wall_s=time.perf_counter() - start,
+            cases=args.cases,
+        )
+        print(f"results page: {page}")
     return 0
 
 
@@ -484,6 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; ``argv`` defaults to the process's own (the ``rotsim`` command),
     and a call with it is taken to be the whole process (see :func:`_keep_dask_out`)."""
     args = _parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed
     if argv is None and args.command in WITHOUT_DASK:
         _keep_dask_out()
     jaxcache.enable()

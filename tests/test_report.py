@@ -141,3 +141,22 @@ def test_a_folder_without_a_summary_is_refused(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a rotsim table3 output folder"):
         report.write_table3_report(tmp_path, tmp_path / "r", command=["x"], wall_s=1.0)
     assert not (tmp_path / "r").exists()
+
+
+def test_table3_report_flag_writes_the_page_of_the_command_as_typed(tmp_path, monkeypatch, capsys):
+    import experiments.table3
+    from experiments.cli import main
+
+    calls = []
+
+    def fake_run(out, **options):  # the run's own output folder, without simulating
+        calls.append(options)
+        _table3_folder(out, method=options["method"])
+
+    monkeypatch.setattr(experiments.table3, "run", fake_run)
+    argv = ["table3", "--method", "fit", "--cases", "e", "--out", str(tmp_path / "t3")]
+    assert main([*argv, "--report", str(tmp_path / "results"), "--quiet"]) == 0
+    assert calls and calls[0]["cases"] == ["e"]
+    page = tmp_path / "results" / "table3-fit-map-cases-e.md"
+    assert f"results page: {page}" in capsys.readouterr().out
+    assert "- command: `rotsim table3 --method fit --cases e --out " in page.read_text()

@@ -656,10 +656,7 @@ def _overlap(win: likelihood.Windows, members: np.ndarray, shape: tuple[int, int
 
 def corner_plot(solution: PosteriorSolution, target: int, path, *, truth=None):
     """Corner plot (matplotlib) of one target's range, angle and RCS samples; returns the path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # outside pyplot: no backend chosen or changed
 
     from rotsim.atomic import atomic_path
 
@@ -667,7 +664,8 @@ def corner_plot(solution: PosteriorSolution, target: int, path, *, truth=None):
         raise ValueError(f"target is {target}, expected 0 <= target < {len(solution.samples)}")
     s = solution.samples[target][:, :3]
     names = ["range (m)", "angle (deg)", "RCS (dBsm)"]
-    fig, axes = plt.subplots(3, 3, figsize=(7, 7), dpi=100)
+    fig = Figure(figsize=(7, 7), dpi=100)
+    axes = fig.subplots(3, 3)
     for i in range(3):
         for j in range(3):
             ax = axes[i, j]
@@ -690,5 +688,4 @@ def corner_plot(solution: PosteriorSolution, target: int, path, *, truth=None):
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
-    plt.close(fig)
     return path

@@ -672,14 +672,12 @@ def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
 
 def figures(out: Path, df: pd.DataFrame) -> None:
     """Figures 10 and 11 (estimated vs actual range, angle) and 12 (Bland-Altman)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # outside pyplot: no backend chosen or changed
 
     m = df[df["matched"]]
     for fig_no, col, unit in ((10, "range_m", "m"), (11, "angle_deg", "deg")):
-        fig, ax = plt.subplots(figsize=(5, 4), dpi=110)
+        fig = Figure(figsize=(5, 4), dpi=110)
+        ax = fig.subplots()
         x, y = np.asarray(m[f"true_{col}"], dtype=float), np.asarray(m[f"est_{col}"], dtype=float)
         ax.plot(x, y, "o", ms=4, alpha=0.7, label="estimates")
         lim = [min(x.min(), y.min()), max(x.max(), y.max())] if len(x) else [0, 1]
@@ -691,8 +689,8 @@ def figures(out: Path, df: pd.DataFrame) -> None:
         fig.tight_layout()
         with atomic_path(out / f"figure{fig_no}.png") as tmp:
             fig.savefig(tmp)
-        plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
+    fig = Figure(figsize=(10, 4), dpi=110)
+    axes = fig.subplots(1, 2)
     for ax, col, unit in ((axes[0], "range_m", "m"), (axes[1], "angle_deg", "deg")):
         x, y = np.asarray(m[f"true_{col}"], dtype=float), np.asarray(m[f"est_{col}"], dtype=float)
         if len(x) > 1:
@@ -710,4 +708,3 @@ def figures(out: Path, df: pd.DataFrame) -> None:
     fig.tight_layout()
     with atomic_path(out / "figure12.png") as tmp:
         fig.savefig(tmp)
-    plt.close(fig)

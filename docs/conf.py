@@ -71,8 +71,13 @@ nb_merge_streams = True
 # The generated pages go to the git-ignored docs/api/.
 autosummary_generate = True
 autosummary_imported_members = False
-autosummary_ignore_module_all = False
-autodoc_default_options = {"members": True, "undoc-members": True, "member-order": "bysource"}
+autosummary_ignore_module_all = True
+autodoc_default_options = {
+    "members": True,
+    "undoc-members": True,
+    "member-order": "bysource",
+    "ignore-module-all": True,
+}
 autodoc_typehints = "none"
 autodoc_mock_imports: list[str] = []
 numpydoc_show_class_members = False

@@ -1,4 +1,4 @@
-"""Detection and fitting on rotsim's maps: :func:`detect` runs any estimator of
+"""Detection and fitting on rotsim's maps: :func:`estimators.detect` runs any estimator of
 :mod:`estimators.registry` (morph, cfar, matched, fit, posterior, focus, coherent) and returns
 one table schema (:mod:`estimators.interface`). The names here are imported when first used,
 so ``import estimators`` loads no estimator."""

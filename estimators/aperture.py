@@ -1,10 +1,12 @@
 """The rotor arm's synthetic aperture, the pieces :mod:`estimators.focus` and
-:mod:`estimators.coherent` share: the steering vector of a point seen from the antenna on the
-arm (:func:`steering`), its correlation with a map's complex range profiles (:func:`correlate`,
-:func:`statistic`), the profiles with the static part taken out (:func:`moving`), the frames'
-boresights with the lost ones marked (:func:`frame_angles`), and the focus of one detection on
-a grid of azimuths refined by a parabola with its Cramer-Rao SD (:func:`focus_one`). The
-method and its assumptions are described in :mod:`estimators.focus`.
+:mod:`estimators.coherent` share: the steering vector of a point seen from the antenna on the arm
+(:func:`~estimators.aperture.steering`), its correlation with a map's complex range profiles
+(:func:`~estimators.aperture.correlate`, :func:`~estimators.aperture.statistic`), the profiles
+with the static part taken out (:func:`~estimators.aperture.moving`), the frames' boresights with
+the lost ones marked (:func:`~estimators.aperture.frame_angles`), and the focus of one detection
+on a grid of azimuths refined by a parabola with its Cramer-Rao SD
+(:func:`~estimators.aperture.focus_one`). The method and its assumptions are described in
+:mod:`estimators.focus`.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from rotsim.glint import Spread
 __all__ = ["DEFAULT", "IMAGE_SUFFIXES", "detect_file"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: An option left at the method's own default.
 DEFAULT = "default"  # an option left at the method's own default (the best known setting)
 
 

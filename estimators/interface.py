@@ -1,7 +1,8 @@
 """One interface to every estimator: :func:`detect` runs a method of :mod:`estimators.registry`
 on a map or a figure image and returns its detections in one table schema.
 
-The schema (:data:`COLUMNS` first, in this order, then the method's own columns):
+The schema (:data:`~estimators.interface.COLUMNS` first, in this order, then the method's own
+columns):
 
 - ``range_m``, ``angle_deg``: where the method puts each detection (float). Physical slant
   range and azimuth for the fits (fit, posterior, focus, coherent on maps), the map's own axis
@@ -16,8 +17,8 @@ The schema (:data:`COLUMNS` first, in this order, then the method's own columns)
   method.
 - ``method`` (str): the method's name.
 - ``range_sd``, ``angle_sd``, ``range_lo``, ``range_hi``, ``angle_lo``, ``angle_hi`` (float,
-  :data:`UNCERTAINTY_COLUMNS`): SDs and 90% intervals where the method gives them (the fits),
-  NaN where it gives none.
+  :data:`~estimators.interface.UNCERTAINTY_COLUMNS`): SDs and 90% intervals where the method
+  gives them (the fits), NaN where it gives none.
 - then every other column of the method's own table, in its order (the fit's ``chi2_dof``,
   ``fit_ok``, ...; the posterior's ``tau``, ``chain_ok``, ...; CFAR's ``cells``, ...). The
   column copied into ``strength`` stays there too.
@@ -42,7 +43,9 @@ from estimators.registry import Image
 
 __all__ = ["COLUMNS", "UNCERTAINTY_COLUMNS", "detect", "input_kind", "method_table", "unify"]
 
+#: The columns every method fills, first, in this order.
 COLUMNS = ("range_m", "angle_deg", "strength", "method")
+#: The uncertainty columns, next: NaN where a method gives none.
 UNCERTAINTY_COLUMNS = ("range_sd", "angle_sd", "range_lo", "range_hi", "angle_lo", "angle_hi")
 
 
@@ -114,8 +117,9 @@ def detect(
     Returns
     -------
     pandas.DataFrame
-        :data:`COLUMNS`, :data:`UNCERTAINTY_COLUMNS`, then the method's own columns; a map
-        without targets gives an empty table of the same columns.
+        :data:`~estimators.interface.COLUMNS`, :data:`~estimators.interface.UNCERTAINTY_COLUMNS`,
+        then the method's own columns; a map without targets gives an empty table of the same
+        columns.
 
     Examples
     --------

@@ -1,10 +1,12 @@
-"""The likelihood of a map's targets that the least-squares fit (:mod:`estimators.fit`) and
-the posterior sampler (:mod:`estimators.posterior`) share: each target's window of the map
-(:func:`cut_windows`), the targets summed in its model (:func:`neighbour_table`), the model's
-mean and variance from the expected map (:class:`Problem`, with the static background of
-:class:`Background` and the leakage's cross term at its profiled phase, :func:`profile_phase`)
-and the weights the residuals carry (:func:`model_weights`). The model and its assumptions are
-described in :mod:`estimators.fit`; the expected map in :mod:`rotsim.expected`.
+"""The likelihood of a map's targets that the least-squares fit (:mod:`estimators.fit`) and the
+posterior sampler (:mod:`estimators.posterior`) share: each target's window of the map
+(:func:`~estimators.likelihood.cut_windows`), the targets summed in its model
+(:func:`~estimators.likelihood.neighbour_table`), the model's mean and variance from the expected
+map (:class:`~estimators.likelihood.Problem`, with the static background of
+:class:`~estimators.likelihood.Background` and the leakage's cross term at its profiled phase,
+:func:`~estimators.likelihood.profile_phase`) and the weights the residuals carry
+(:func:`~estimators.likelihood.model_weights`). The model and its assumptions are described in
+:mod:`estimators.fit`; the expected map in :mod:`rotsim.expected`.
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ WALL = 100.0  # residual per degree (dB) a solve goes beyond its box: a wall for
 
 @dataclass(frozen=True)
 class Background:
-    """A site's static returns, from a map of the site without targets (:func:`site_background`).
+    """A site's static returns, from a map of the site without targets
+    (:func:`estimators.fit.site_background`).
 
     ``power``: the signal power per pixel (FFT counts^2, the leakage's taken out) whose
     expected map is the background map (:func:`rotsim.expected.power_from_map`); the fit adds

@@ -40,6 +40,7 @@ __all__ = [
     "sample_local",
 ]
 
+#: The columns of the local model's table, in order.
 LOCAL_COLUMNS = [
     "range_m",
     "angle_deg",

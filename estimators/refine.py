@@ -39,6 +39,7 @@ __all__ = [
     "with_focus",
 ]
 
+#: The columns of a refined table, in order.
 REFINED_COLUMNS = [
     "range_m",
     "angle_deg",

@@ -26,6 +26,7 @@ from typing import Any
 
 __all__ = ["INPUTS", "METHODS", "Image", "Method", "Route", "get", "names"]
 
+#: The kinds of input a method can read.
 INPUTS = ("map", "profiles", "image")
 
 
@@ -143,6 +144,7 @@ class Image:
 
 _REFINE = "estimators.refine"
 _LOCAL = "estimators.local_fit"
+#: Every estimator, once: the command line, table3 and the sweeps read this list.
 METHODS: tuple[Method, ...] = (
     Method(
         "morph",

@@ -504,7 +504,7 @@ def _keep_dask_out() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; ``argv`` defaults to the process's own (the ``rotsim`` command),
-    and a call with it is taken to be the whole process (see :func:`_keep_dask_out`)."""
+    and a call with it is taken to be the whole process (see ``_keep_dask_out``)."""
     args = _parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed
     if argv is None and args.command in WITHOUT_DASK:

@@ -64,6 +64,7 @@ DETECT_Z = 5.0
 # the paper's method, the one that reads the rendered figures (--input figure); the others
 # read the numeric maps
 PAPER_METHOD = "morph"
+#: An option left at the method's own default.
 DEFAULT = "default"  # an option left at the method's own default (the best known setting)
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;

@@ -68,6 +68,7 @@ class Spread:
 
 # Table 2's person, averaged over heading (:func:`body_spread`): 0.034 m across the line of
 # sight and 0.035 m along it, rounded up. The estimators' default prior on a body's size.
+#: The glint prior of a person: Table 2's person averaged over heading (:func:`body_spread`).
 PERSON = Spread(0.035, 0.035)
 
 

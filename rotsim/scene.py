@@ -26,6 +26,7 @@ from rotsim.config import ConfigError
 from rotsim.signal import Clutter, Leakage, Radar, no_clutter
 from rotsim.targets import KINDS, AbstractTarget
 
+#: The keys of a ``[[target]]`` table, by kind.
 TARGET_KEYS = {
     "kind",
     "name",
@@ -45,10 +46,14 @@ TABLES = ("radar", "beam", "clutter", "leakage", "target")
 GRID_ONLY_TABLES = ("sweep", "simulator", "scene")
 # [radar]: RadarConfig's fields and the rotor's speed, which sets frame_period_s
 DERIVED_RADAR_KEYS = ("rotor_deg_per_s",)
+#: The keys of ``[radar]``: RadarConfig's fields and the derived ones.
 RADAR_KEYS = (*cfgmod.field_names(), *DERIVED_RADAR_KEYS)
+#: The keys of ``[beam]``.
 BEAM_KEYS = tuple(f.name for f in dataclasses.fields(GaussianBeam))
 # [clutter]: `enabled` (true: the default clutter, false: none) and Clutter's fields
+#: The keys of ``[clutter]``.
 CLUTTER_KEYS = ("enabled", *(f.name for f in dataclasses.fields(Clutter)))
+#: The keys of ``[leakage]``.
 LEAKAGE_KEYS = tuple(f.name for f in dataclasses.fields(Leakage))
 # a grid's kind = "map": a target as the map sees it (slant range; rotsim.expected.MapTargets)
 MAP_KIND = "map"

@@ -288,6 +288,11 @@ def _table3(args: argparse.Namespace) -> int:
     from experiments.table3 import run
 
     start = time.perf_counter()
+    info = None
+    if args.report is not None:  # the code that runs: its commit and tree state, taken now
+        from experiments.report import run_info
+
+        info = run_info(["rotsim", *args.argv], 0.0, ignore=[args.report])
     run(
         args.out,
         method=args.method,
@@ -312,6 +317,7 @@ def _table3(args: argparse.Namespace) -> int:
             command=["rotsim", *args.argv],
             wall_s=time.perf_counter() - start,
             cases=args.cases,
+            info=info,
         )
         print(f"results page: {page}")
     return 0

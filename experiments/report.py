@@ -291,6 +291,7 @@ def write_table3_report(
     command: Sequence[str],
     wall_s: float,
     cases: Sequence[str] | None = None,
+    info: dict | None = None,
 ) -> Path:
     """Write a ``rotsim table3`` run's page, its figures and its index row; rebuild the index.
 
@@ -306,6 +307,9 @@ def write_table3_report(
         Its wall-clock time (s).
     cases : sequence of str, optional
         The Table 2 cases run, if not all (they name the page).
+    info : dict, optional
+        :func:`run_info` taken when the run started (its commit and tree state are the code
+        that ran); default: taken now.
 
     Returns
     -------
@@ -316,7 +320,7 @@ def write_table3_report(
     if not (out / "summary.json").is_file():
         raise FileNotFoundError(f"{out} holds no summary.json: not a rotsim table3 output folder")
     rep.mkdir(parents=True, exist_ok=True)
-    info = run_info(command, wall_s, ignore=[rep])
+    info = {**(info or run_info(command, wall_s, ignore=[rep])), "wall_s": round(float(wall_s), 1)}
     summary = json.loads((out / "summary.json").read_text())
     slug = _slug(summary, cases)
     fig_dir = rep / slug

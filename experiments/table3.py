@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from estimators import crb
+from estimators.files import DEFAULT
 from estimators.fit import INTERVAL_COLUMNS, LEAKAGE
 from experiments import metrics
 from rotsim import jaxcache, maps, signal
@@ -64,8 +65,6 @@ DETECT_Z = 5.0
 # the paper's method, the one that reads the rendered figures (--input figure); the others
 # read the numeric maps
 PAPER_METHOD = "morph"
-#: An option left at the method's own default.
-DEFAULT = "default"  # an option left at the method's own default (the best known setting)
 # which truth the estimates are paired with: Table 2's positions (the paper's ground truth) or
 # the measurable ones (each body's power-weighted slant range and azimuth, what the radar sees;
 # a car's dominant face lies about 2 m before its footprint centre)
@@ -137,7 +136,8 @@ def estimate(
     table: the paper's method on renders of every receiver (``source`` ``figure``) or any
     method on the numeric map. ``background``: the map of the site without targets (the
     methods that take one); ``key``: the estimators' random key (the posterior's chains);
-    ``glint`` and ``leakage``: the fits' options, :data:`DEFAULT` for the method's own."""
+    ``glint`` and ``leakage``: the fits' options, :data:`~estimators.files.DEFAULT` for the
+    method's own."""
     from estimators import detect, registry
     from estimators.interface import method_table
 
@@ -314,10 +314,11 @@ def run(
         ``figure`` (renders, the paper's method only) or ``map``; default ``figure`` for the
         paper's method and ``map`` for the others.
     glint : rotsim.glint.Spread, None or "default"
-        The fits' prior on the bodies' size: :data:`DEFAULT` the method's own (a person's,
-        :data:`rotsim.glint.PERSON`), None none.
+        The fits' prior on the bodies' size: :data:`~estimators.files.DEFAULT` the method's
+        own (a person's, :data:`rotsim.glint.PERSON`), None none.
     leakage : str
-        The fits' leakage term: ``coherent``, ``power`` or :data:`DEFAULT` (coherent).
+        The fits' leakage term: ``coherent``, ``power`` or :data:`~estimators.files.DEFAULT`
+        (coherent).
     match : str
         Pair the estimates with each body's measurable position (``measurable``, default) or
         with Table 2's (``nominal``, the paper's ground truth); both tables are scored on the

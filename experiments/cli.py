@@ -569,9 +569,21 @@ def main(argv: list[str] | None = None) -> int:
             "calibrate": _calibrate,
         }
         return commands[args.command](args)
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        print(f"rotsim {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:
+        # bad input or a failed read or write (missing file, no permission, disk full): one
+        # line naming the problem, exit status 2, no traceback
+        print(f"rotsim {args.command}: error: {error_line(exc)}", file=sys.stderr)
         return 2
+
+
+def error_line(exc: BaseException) -> str:
+    """What the command line prints for an error: its message on one line. An ``OSError``
+    raised by the operating system (disk full, no permission) is told by its reason and file."""
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror + (f": {exc.filename}" if exc.filename else "")
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":  # pragma: no cover

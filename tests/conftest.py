@@ -55,3 +55,57 @@ def x64():
     """Run a test in float64 (gradient checks against finite differences)."""
     with jax.enable_x64(True):
         yield
+
+
+# ---------------------------------------------------------------------------------------------
+# property-based tests (Hypothesis): derandomised, so a CI run draws the same cases every time
+# (same seed, same bits) and a failure reproduces from its printed example; no example database.
+# ROTSIM_HYPOTHESIS=deep draws twenty times as many cases for a search before a release.
+
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+settings.register_profile(
+    "ci",
+    max_examples=60,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile(
+    "deep", parent=settings.get_profile("ci"), max_examples=1200, derandomize=False
+)
+settings.load_profile(os.environ.get("ROTSIM_HYPOTHESIS", "ci"))
+
+_STATS_KEY = "_hypothesis_stats"  # where Hypothesis's pytest plugin leaves each test's statistics
+
+
+def pytest_terminal_summary(terminalreporter):
+    """A table of how many cases each property ran (the workers' reports come back to the
+    controller, so the counts are whole under pytest-xdist)."""
+    import re
+
+    rows = []
+    for reports in terminalreporter.stats.values():
+        for report in reports:
+            stats = getattr(report, "__dict__", {}).get(_STATS_KEY)
+            if not stats:
+                continue
+            # "- 60 passing, 0 failing, and 0 invalid test cases", once per phase
+            counts = re.findall(r"(\d+) passing\D+(\d+) failing\D+(\d+) invalid", stats)
+            cases = [int(c[0]) for c in counts]
+            bad = [int(c[1]) for c in counts]
+            invalid = [int(c[2]) for c in counts]
+            rows.append((report.nodeid, sum(cases), sum(bad), sum(invalid)))
+    if not rows:
+        return
+    rows.sort()
+    terminalreporter.section(f"properties: cases run ({settings.default.max_examples} per property)")
+    width = max(len(r[0]) for r in rows)
+    for nodeid, cases, bad, invalid in rows:
+        terminalreporter.write_line(
+            f"{nodeid:<{width}}  {cases:5d} passing  {bad:3d} failing  {invalid:4d} rejected"
+        )
+    total = sum(r[1] for r in rows)
+    terminalreporter.write_line(f"{len(rows)} properties, {total} passing cases in all")

@@ -212,29 +212,49 @@ def process_setup_capture(
 
     ``base`` gives what the set-up does not hold (the rotor: field of view, start angle,
     direction; antenna gains). ``packets``: the files are packet recordings with DCA1000
-    headers (:mod:`rotsim.io.packets`); dropped packets are zero-filled and reported in the
-    map's ``packets`` attribute, and every chirp they touch is left out of its frame's means
-    (:func:`lost_chirps`; the map's ``chirps_used`` and ``lost_chirps``). The capture must
-    hold whole frames, and exactly ``numFrames`` of them when the set-up gives a number
-    (``frames`` reads the first ones only).
+    headers (:mod:`rotsim.io.packets`): packets out of order are placed by their byte count
+    and duplicates dropped; lost data (dropped packets, copies that disagree, a recording cut
+    inside a packet) are zero-filled and reported in the map's ``packets`` attribute (with a
+    :class:`~rotsim.io.packets.DroppedPacketsWarning`), and every chirp they touch is left out
+    of its frame's means (:func:`lost_chirps`; the map's ``chirps_used`` and ``lost_chirps``).
+    The capture must hold whole frames, and exactly ``numFrames`` of them when the set-up gives
+    a number (``frames`` reads the first ones only); with ``numFrames`` 0 a packet recording
+    cut inside a packet is zero-filled to the end of that frame.
+
+    Raises
+    ------
+    FileNotFoundError
+        A capture file does not exist.
+    rotsim.io.dca1000.CaptureError
+        No files; a size that is not a whole number of frames or not ``numFrames`` of them;
+        ``frames`` larger than the capture; a packet recording :func:`read_packets` rejects.
+        The message names the file(s).
     """
     files = [paths] if isinstance(paths, str | os.PathLike) else list(paths)
     if not files:
-        raise dca1000.CaptureError("no capture files given")
+        raise dca1000.CaptureError("no capture files given (empty list of paths)")
+    if frames is not None and (
+        isinstance(frames, bool) or not isinstance(frames, int | np.integer) or frames < 1
+    ):
+        raise dca1000.CaptureError(f"frames is {frames!r}, expected a positive integer")
     fb = setup.frame_nbytes
     what = (
         f"chirps {setup.chirps} x rx {setup.rx} x samples {setup.samples} x "
         f"{4 if setup.complex_adc else 2} bytes = {fb} bytes per frame"
     )
+    where = str(files[0]) if len(files) == 1 else f"{len(files)} files {files[0]} ... {files[-1]}"
     extra: dict[str, Any] = {"capture": [str(p) for p in files], "setup": setup.source}
     lost: list[tuple[int, int]] = []  # the zero-filled spans (byte offset, length)
+    report = None
     if packets:
+        # numFrames gives the capture's size; without it (0: until stopped) a recording cut
+        # inside a packet is zero-filled to the end of the frame the cut fell in
         total = setup.frames * fb if setup.frames else None
-        stream, report = read_packets(files, packet_bytes=packet_bytes, total_bytes=total)
+        stream, report = read_packets(
+            files, packet_bytes=packet_bytes, total_bytes=total, frame_nbytes=fb
+        )
         extra["packets"] = str(report)
         lost = list(report.gaps)
-        if report.dropped:
-            warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
 
         def read(lo: int, hi: int) -> np.ndarray:
             return stream[lo:hi]
@@ -256,18 +276,22 @@ def process_setup_capture(
         hint = ""
         if not packets and size > HEADER_BYTES and _looks_like_packets(read(0, HEADER_BYTES)):
             hint = "; it starts like a packet recording with DCA1000 headers: try --packets"
+        got = "the packets' data" if packets else "the capture"
         raise dca1000.CaptureError(
-            f"the capture holds {size} bytes, not a whole number of frames ({what}): "
+            f"{where}: {got} holds {size} bytes, not a whole number of frames ({what}): "
             f"{whole} frames and {rem} bytes over{hint}"
         )
     if setup.frames is not None and whole != setup.frames:
         raise dca1000.CaptureError(
-            f"the set-up's rlFrameCfg_t.numFrames is {setup.frames} but the capture holds "
-            f"{whole} frames ({what}): a capture cut short, or the wrong set-up"
+            f"{where}: the set-up's rlFrameCfg_t.numFrames is {setup.frames} but the capture "
+            f"holds {whole} frames ({what}): a capture cut short, or the wrong set-up"
         )
     n = whole if frames is None else frames
     if n > whole:
-        raise dca1000.CaptureError(f"frames is {n}, but the capture holds {whole} frames")
+        raise dca1000.CaptureError(f"{where}: frames is {n}, but the capture holds {whole} frames")
+    if report is not None and report.missing_bytes:
+        # warned only once the capture is known to be read (an error is the one message)
+        warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
     cfg = setup.radar_config(base, frames=n)
     acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
     chirp_ok = lost_chirps(lost, frames=n, chirps=setup.chirps, frame_nbytes=fb)

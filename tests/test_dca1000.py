@@ -501,3 +501,15 @@ def test_docstring_examples(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> 
     result = doctest.testmod(dca1000, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0
     assert result.failed == 0
+
+
+def test_split_capture_errors_name_the_files(tmp_path: Path) -> None:
+    # regression (tests/test_properties_capture.py): a split capture's size error said "3 files"
+    # and neither named them nor said what was expected
+    parts = [tmp_path / f"adc_data_Raw_{k}.bin" for k in range(3)]
+    for p in parts:
+        p.write_bytes(b"\x00" * 6)
+    with pytest.raises(CaptureError) as err:
+        open_capture(parts, samples=2, chirps=1, rx=1, layout="2lane")
+    msg = str(err.value)
+    assert str(parts[0]) in msg and str(parts[-1]) in msg and "expected a multiple of 8" in msg

@@ -202,6 +202,63 @@ def test_dca_config_must_agree(tmp_path):
         read_setup(_write(tmp_path, MMWAVE_JSON), dca_config=_write(tmp_path, cf, "cf.json"))
 
 
+@pytest.mark.parametrize(
+    ("path", "value", "message"),
+    [
+        # regressions (tests/test_properties_capture.py): each was read without an error
+        (
+            "mmWaveDevices.0.rfConfig.rlChanCfg_t.txChannelEn",
+            -1,
+            r"txChannelEn is -1, expected a bit mask",
+        ),
+        ("mmWaveDevices.0.rfConfig.rlChanCfg_t.txChannelEn", "0x100", r"is 0x100, expected a mask"),
+        (f"{PROFILE}.rxGain_dB", -1, r"rxGain_dB is -1, expected a bit mask"),  # was 63 dB
+        (f"{PROFILE}.rxGain_dB", "0x1000", r"rxGain_dB is 0x1000, expected a byte"),  # was 0 dB
+        (f"{PROFILE}.idleTimeConst_usec", -1.0, r"idleTimeConst_usec: not a chirp .*idle_s"),
+        (f"{PROFILE}.startFreqConst_GHz", 10**30, r"startFreqConst_GHz: not a chirp .*f0_hz"),
+        (f"{PROFILE}.startFreqConst_GHz", 10**400, r"startFreqConst_GHz is 1000.*, expected a fin"),
+        (f"{PROFILE}.freqSlopeConst_MHz_usec", -30.0, r"freqSlopeConst_MHz_usec: not a chirp"),
+        (
+            "mmWaveDevices.0.rfConfig.rlFrameCfg_t.framePeriodicity_msec",
+            0.001,
+            r"numLoops, .*framePeriodicity_msec: not a chirp .*expected the chirps to fit",
+        ),
+    ],
+)
+def test_values_out_of_range_are_named(tmp_path, path, value, message):
+    with pytest.raises(CaptureError, match=message) as err:
+        read_setup(_write(tmp_path, _edit(path, value)))
+    assert str(tmp_path / "capture.mmwave.json") in str(err.value)
+
+
+def test_receiver_mask_bits_above_rx4_are_refused(tmp_path):
+    # regression: 0x10003 was read as Rx1-Rx2 (bits above 15 ignored) when both masks agreed
+    doc = _edit(f"{FMT}.rxChannelEn", "0x10003")
+    doc["mmWaveDevices"][0]["rfConfig"]["rlChanCfg_t"]["rxChannelEn"] = "0x10003"
+    with pytest.raises(CaptureError, match=r"rxChannelEn is 0x10003, expected a mask in 0x1-0xF"):
+        read_setup(_write(tmp_path, doc))
+
+
+def test_set_up_files_that_are_not_json_text(tmp_path):
+    # regressions: bytes that are not UTF-8 raised UnicodeDecodeError, an int of 5000 digits
+    # ValueError and deep nesting RecursionError, none of them CaptureError; a folder given as
+    # the cf.json was "does not exist"; a UTF-8 BOM (Windows tools write one) is read
+    p = tmp_path / "capture.mmwave.json"
+    for raw, message in ((b"\xff\xfe\x00", "not a JSON text"), (b"1" * 5000, "not valid JSON"),
+                         (b"[" * 100_000, "not valid JSON")):  # fmt: skip
+        p.write_bytes(raw)
+        with pytest.raises(CaptureError, match=message):
+            read_setup(p)
+    p.write_bytes(b"\xef\xbb\xbf" + json.dumps(MMWAVE_JSON).encode())
+    assert read_setup(p).samples == 256
+    with pytest.raises(CaptureError, match="DCA1000 config is not a regular file"):
+        read_setup(p, dca_config=tmp_path)
+    cf = copy.deepcopy(CF_JSON)
+    cf["DCA1000Config"]["captureConfig"]["maxRecFileSize_MB"] = -5  # was read as -5 MB
+    with pytest.raises(CaptureError, match=r"maxRecFileSize_MB is -5, expected a positive"):
+        read_setup(p, dca_config=_write(tmp_path, cf, "cf.json"))
+
+
 def _setup(**kw):
     base = dict(
         f0_hz=77e9,
@@ -312,6 +369,71 @@ def test_setup_capture_gives_the_same_map_as_the_plain_capture(tmp_path, lanes, 
     plain = dca1000.write_capture(tmp_path / "plain.bin", iq, layout="4lane")
     ref = process_capture(plain, SMALL, layout="4lane")
     np.testing.assert_allclose(ds["intensity"].values, ref["intensity"].values, rtol=1e-5)
+
+
+def test_packets_out_of_order_duplicated_and_cut_leave_out_only_the_lost_chirps(tmp_path):
+    # regression: out-of-order packets and a recording cut inside a header were errors; now
+    # the swapped packets are placed by byte count, the identical duplicate dropped, the
+    # packet received twice with different data and the cut final packet zero-filled, and
+    # only the chirps they touch are left out of the means
+    iq = _iq(SMALL, seed=2)
+    setup = read_setup(write_setup(tmp_path / "c.mmwave.json", SMALL, lanes=2))
+    data = encode_words(iq, setup).astype("<i2").tobytes()  # 1024 bytes a chirp, 8 a frame
+    pb = 1456
+    last = -(-len(data) // pb)  # 68
+
+    def record(seq, payload=None):
+        body = data[(seq - 1) * pb : seq * pb] if payload is None else payload
+        return seq.to_bytes(4, "little") + ((seq - 1) * pb).to_bytes(6, "little") + body
+
+    order = [1, 2, 4, 3, *range(5, last + 1)]
+    records = [record(s) for s in order]
+    records.insert(10, record(10))  # identical duplicate
+    other = bytearray(data[19 * pb : 20 * pb])
+    other[5] ^= 0xFF
+    records.insert(21, record(20, bytes(other)))  # packet 20 again, other data
+    rec = b"".join(records)
+    rec = rec[: len(rec) - len(records[-1]) + 5]  # cut 5 bytes into the final packet's header
+    (tmp_path / "rec.bin").write_bytes(rec)
+    with pytest.warns(DroppedPacketsWarning, match="1 received twice with different data"):
+        ds = process_setup_capture(tmp_path / "rec.bin", setup, SMALL, packets=True, chunk=5)
+    report = json.loads(ds.attrs["config"])["packets"]
+    assert "1 dropped" in report and "1 duplicates ignored" in report
+    assert "1 out of order" in report and "ends inside a packet (5 bytes of it)" in report
+    # packet 20 is bytes 27664-29119: chirps 3-4 of frame 3; packet 68 chirp 7 of frame 11
+    used = ds["chirps_used"].values.tolist()
+    assert used == [8, 8, 8, 6] + [8] * 7 + [7]
+    assert json.loads(ds.attrs["config"])["lost_chirps"] == 3
+    intact = process_capture(
+        dca1000.write_capture(tmp_path / "plain.bin", iq, layout="4lane"), SMALL
+    )
+    good = [f for f in range(SMALL.frames) if f not in (3, 11)]
+    np.testing.assert_allclose(
+        ds["intensity"].values[:, good], intact["intensity"].values[:, good], rtol=1e-5
+    )
+
+
+def test_packet_header_errors_name_the_file_and_offset(tmp_path):
+    # regression: the first header's error named no offset, and a split recording's errors
+    # said "2 files" without naming the part
+    data = np.arange(64, dtype=np.uint8)
+    rec = write_packets(tmp_path / "rec.bin", data, packet_bytes=16).read_bytes()
+    bad = bytearray(rec)
+    bad[0] ^= 0x02  # sequence 1 -> 3
+    (tmp_path / "a.bin").write_bytes(bytes(bad))
+    with pytest.raises(CaptureError, match=r"a\.bin: offset 0: packet header with sequence 3"):
+        read_packets(tmp_path / "a.bin", packet_bytes=16)
+    bad = bytearray(rec)
+    bad[2 * 26 + 4] ^= 0x01  # the third packet's byte count
+    (tmp_path / "p0.bin").write_bytes(bytes(bad[:40]))
+    (tmp_path / "p1.bin").write_bytes(bytes(bad[40:]))
+    with pytest.raises(CaptureError, match=r"p1\.bin: offset 12: packet header with sequence 3"):
+        read_packets([tmp_path / "p0.bin", tmp_path / "p1.bin"], packet_bytes=16)
+    # a capture size the packets overrun, or one no memory holds (a set-up's numFrames typo)
+    with pytest.raises(CaptureError, match=r"rec\.bin: offset 26: packet with sequence 2 .*"):
+        read_packets(tmp_path / "rec.bin", packet_bytes=16, total_bytes=16)
+    with pytest.raises(CaptureError, match=r"would be 10{20} bytes \(total_bytes\)"):
+        read_packets(tmp_path / "rec.bin", packet_bytes=16, total_bytes=10**20)
 
 
 def test_process_cli_with_setup_and_packets(tmp_path, capsys):

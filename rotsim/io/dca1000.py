@@ -17,8 +17,9 @@ back and, within a frame, chirps back to back. Two complex layouts are supported
 Everywhere in this module complex data has shape ``(frames, chirps, rx, samples)``.
 
 The files must hold ADC words only, in order: no UDP packet headers and no gaps from dropped
-packets. If a capture tool kept headers or lost packets, strip, reorder and zero-fill first;
-this module does not detect it (a wrong size is reported, misplaced data are not).
+packets. If a capture tool kept headers or lost packets, :mod:`rotsim.io.packets` strips,
+reorders and zero-fills them; this module does not detect it (a wrong size is reported,
+misplaced data are not: every bit pattern is a valid word).
 
 Quantisation rule (used by :func:`encode` and :func:`write_capture`): the real and imaginary
 parts are rounded to the nearest integer with ties to even (``numpy.rint``), then clipped to
@@ -654,15 +655,15 @@ def open_capture(
                 f"of {fb} bytes each"
             )
     total = sum(sizes)
-    where = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files"
+    where = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files {paths[0]} ... {paths[-1]}"
     whole, rem = divmod(total, fb)
     if rem:
         # a partial frame means wrong sizes or a cut capture: never read past it silently
         raise CaptureError(
-            f"capture size {total} bytes ({where}) is not a whole number of frames: "
-            f"{fb} bytes per frame (samples={s}, chirps={c}, rx={r}) gives {whole} frames "
-            f"({whole * fb} bytes) and a remainder of {rem} bytes; check samples, chirps and rx, "
-            "or cut the capture to whole frames"
+            f"capture size {total} bytes ({where}) is not a whole number of frames: expected a "
+            f"multiple of {fb} bytes per frame (samples={s}, chirps={c}, rx={r}), got {whole} "
+            f"frames ({whole * fb} bytes) and a remainder of {rem} bytes; check samples, chirps "
+            "and rx, or cut the capture to whole frames"
         )
     if frames is None:
         n_frames = whole

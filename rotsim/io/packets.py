@@ -7,21 +7,36 @@ headers (a socket dump) writes ``header + data`` records back to back. :func:`re
 puts every payload at its byte count, so a lost packet leaves a gap that is zero-filled and
 reported, never closed up (which would shift every later sample into the wrong chirp).
 
-Packets are taken to be ``packet_bytes`` long (the DCA1000's 1456 by default) except the last;
-every record is checked: sequence numbers must increase and each byte count must match the
-data before it, or the file is not a packet recording of that size and the error says where.
+Every packet is ``packet_bytes`` long (the DCA1000's 1456 by default) except the capture's
+final one. Each header is checked on its own: its byte count must be ``(sequence - 1) x
+packet_bytes``, or the file is not a packet recording of that size (or a record before it was
+cut short) and the error names the offset. What UDP does to a stream is then undone:
+
+- packets out of order are placed by their byte count (decoded exactly, counted in
+  ``reordered``);
+- a duplicate identical to the first copy (or a cut copy of it) is dropped (``duplicates``);
+  copies of one packet that differ are all distrusted: the packet's span is zero-filled and
+  reported as lost (``conflicts``, ``gaps``);
+- a recording that ends inside a packet (its data or its header) reports the incomplete
+  record (``truncated_bytes``) and the data it lacks are zero-filled and reported (``gaps``).
+
+With ``total_bytes`` (the capture's size, e.g. frames x bytes per frame) the final packet's
+sequence and length are known, so it may arrive anywhere, and lost packets at the end are
+reported too. Without it the stream ends at the last packet received and a short record can
+only be the last one of the file (taken as the final packet unless a later packet was seen).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rotsim.io.dca1000 import CaptureError
+from rotsim.io.dca1000 import CaptureError, file_size
 
 __all__ = [
     "HEADER_BYTES",
@@ -37,43 +52,126 @@ PACKET_BYTES = 1456
 
 
 class DroppedPacketsWarning(UserWarning):
-    """A packet recording lost packets: their bytes were zero-filled."""
+    """A packet recording lost data (packets dropped, conflicting or cut): zero-filled."""
 
 
 @dataclass
 class PacketReport:
-    """What :func:`read_packets` found."""
+    """What :func:`read_packets` found.
 
-    packets: int  # records read
-    dropped: int  # packets missing (sequence gaps)
-    missing_bytes: int  # zero-filled
-    gaps: list[tuple[int, int]] = field(default_factory=list)  # (byte offset, length) filled
+    Attributes
+    ----------
+    packets : int
+        Records read (duplicates and an incomplete last record included).
+    dropped : int
+        Packets of which no copy arrived (sequence numbers missing).
+    missing_bytes : int
+        Bytes zero-filled: the total length of ``gaps``.
+    gaps : list of (int, int)
+        ``(byte offset, length)`` of every zero-filled span of the stream, in order.
+    duplicates : int
+        Copies dropped because an identical copy (or a longer one it is the start of) was kept.
+    conflicts : int
+        Packets that arrived more than once with different data: their spans are in ``gaps``.
+    reordered : int
+        Packets that arrived after a packet of a higher sequence number (placed by byte count).
+    truncated_bytes : int
+        Bytes of the incomplete record the recording ends with (header and data), 0 if it
+        ends on a record boundary.
+    """
+
+    packets: int
+    dropped: int
+    missing_bytes: int
+    gaps: list[tuple[int, int]] = field(default_factory=list)
+    duplicates: int = 0
+    conflicts: int = 0
+    reordered: int = 0
+    truncated_bytes: int = 0
 
     def __str__(self) -> str:
-        if not self.dropped:
+        notes = []
+        if self.dropped:
+            notes.append(f"{self.dropped} dropped")
+        if self.conflicts:
+            notes.append(f"{self.conflicts} received twice with different data")
+        if self.duplicates:
+            notes.append(f"{self.duplicates} duplicates ignored")
+        if self.reordered:
+            notes.append(f"{self.reordered} out of order (placed by byte count)")
+        if self.truncated_bytes:
+            notes.append(f"ends inside a packet ({self.truncated_bytes} bytes of it)")
+        if not notes and not self.missing_bytes:
             return f"{self.packets} packets, none dropped"
-        where = ", ".join(f"{o} (+{n})" for o, n in self.gaps[:5])
-        more = f" and {len(self.gaps) - 5} more" if len(self.gaps) > 5 else ""
-        return (
-            f"{self.packets} packets, {self.dropped} dropped: {self.missing_bytes} bytes "
-            f"zero-filled at byte {where}{more}"
-        )
+        text = f"{self.packets} packets, " + (", ".join(notes) or "none dropped")
+        if self.missing_bytes:
+            where = ", ".join(f"{o} (+{n})" for o, n in self.gaps[:5])
+            more = f" and {len(self.gaps) - 5} more" if len(self.gaps) > 5 else ""
+            text += f": {self.missing_bytes} bytes zero-filled at byte {where}{more}"
+        return text
 
 
-def _u48(b: bytes) -> int:
-    return int.from_bytes(b, "little")
+def _positive(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
+        raise CaptureError(f"{name} is {value!r}, expected a positive integer")
+    return int(value)
+
+
+def _names(files: Sequence[Path]) -> str:
+    if len(files) == 1:
+        return str(files[0])
+    return f"{len(files)} files {files[0]} ... {files[-1]}"
+
+
+def _at(files: Sequence[Path], sizes: Sequence[int], pos: int) -> str:
+    """Offset ``pos`` of the concatenated recording as file and offset in it."""
+    for p, n in zip(files, sizes, strict=True):
+        if pos < n:
+            return f"{p}: offset {pos}"
+        pos -= n
+    return f"{files[-1]}: offset {pos + sizes[-1]}"
 
 
 def read_packets(
-    paths: str | os.PathLike[str] | list[str | os.PathLike[str]],
+    paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     *,
     packet_bytes: int = PACKET_BYTES,
     total_bytes: int | None = None,
+    frame_nbytes: int | None = None,
 ) -> tuple[NDArray[np.uint8], PacketReport]:
     """The ADC byte stream of a packet recording (one file or split parts in order).
 
-    ``total_bytes`` (e.g. frames x bytes per frame) extends the stream with zeros when the
-    last packets were lost; without it the stream ends at the last packet received.
+    Parameters
+    ----------
+    paths : path or sequence of paths
+        The recording; split parts are read as one stream (a record may straddle two).
+    packet_bytes : int
+        Data bytes of every packet but the capture's final one (1456 for the DCA1000).
+    total_bytes : int, optional
+        The capture's size in bytes (e.g. frames x bytes per frame): the stream has exactly
+        this length, lost packets at its end are zero-filled and reported, and the final
+        (short) packet may be anywhere in the recording. Without it the stream ends at the
+        last packet received.
+    frame_nbytes : int, optional
+        Without ``total_bytes``: when the recording ends inside a packet, the stream is
+        zero-filled up to a whole number of these (the frame the cut fell in) and the fill is
+        reported as lost.
+
+    Returns
+    -------
+    stream : numpy.ndarray of uint8
+        The data, zero-filled where ``report.gaps`` says.
+    report : PacketReport
+
+    Raises
+    ------
+    FileNotFoundError
+        A file does not exist.
+    CaptureError
+        A bad ``packet_bytes``/``total_bytes``/``frame_nbytes``; an empty recording or one
+        with no complete packet; a header whose byte count is not ``(sequence - 1) x
+        packet_bytes`` or, with ``total_bytes``, whose sequence lies beyond the capture's end
+        (the message names the file and the offset); a stream too large to hold in memory.
 
     Examples
     --------
@@ -86,78 +184,126 @@ def read_packets(
     >>> stream[14:18].tolist()
     [14, 15, 0, 0]
     """
-    if isinstance(packet_bytes, bool) or not isinstance(packet_bytes, int) or packet_bytes <= 0:
-        raise CaptureError(f"packet_bytes is {packet_bytes!r}, expected a positive integer")
+    pb = _positive("packet_bytes", packet_bytes)
+    total = None if total_bytes is None else _positive("total_bytes", total_bytes)
+    unit = None if frame_nbytes is None else _positive("frame_nbytes", frame_nbytes)
     files = [Path(paths)] if isinstance(paths, str | os.PathLike) else [Path(p) for p in paths]
+    if not files:
+        raise CaptureError("no packet recording given (empty list of paths)")
     for p in files:
-        if not p.is_file():
-            raise FileNotFoundError(f"packet recording {str(p)!r} does not exist")
-    raw = b"".join(p.read_bytes() for p in files)
-    where = str(files[0]) if len(files) == 1 else f"{len(files)} files"
+        file_size(p)  # FileNotFoundError, or CaptureError for a folder
+    parts = [p.read_bytes() for p in files]
+    sizes = [len(b) for b in parts]
+    raw = b"".join(parts)
+    del parts  # the recording is held once
+    where = _names(files)
     if not raw:
-        raise CaptureError(f"packet recording {where} is empty")
-    records: list[tuple[int, int, int, int]] = []  # (seq, byte count, offset in raw, length)
+        raise CaptureError(f"packet recording {where} is empty (0 bytes)")
+    final_seq = None if total is None else -(-total // pb)
+    final_len = None if total is None else total - (-(-total // pb) - 1) * pb
+
+    records: list[tuple[int, int, int]] = []  # (sequence, payload offset in raw, length)
+    cut = 0  # bytes of an incomplete last record
     pos = 0
     while pos < len(raw):
-        if len(raw) - pos <= HEADER_BYTES:
-            raise CaptureError(
-                f"{where}: {len(raw) - pos} bytes at offset {pos} are too short for a packet "
-                f"({HEADER_BYTES}-byte header and data)"
-            )
+        left = len(raw) - pos
+        if left < HEADER_BYTES:
+            cut = left  # a header cut short: nothing in it can be checked
+            break
         seq = int.from_bytes(raw[pos : pos + 4], "little")
-        count = _u48(raw[pos + 4 : pos + HEADER_BYTES])
-        n = min(packet_bytes, len(raw) - pos - HEADER_BYTES)
-        if records:
-            pseq, pcount, _, plen = records[-1]
-            if plen != packet_bytes:
-                raise CaptureError(
-                    f"{where}: the packet at offset {pos} follows a short one ({plen} bytes): "
-                    f"expected packets of {packet_bytes} bytes (packet_bytes)"
-                )
-            gap = seq - pseq
-            if gap < 1 or count != pcount + gap * packet_bytes:
-                raise CaptureError(
-                    f"{where}: the packet at offset {pos} has sequence {seq} and byte count "
-                    f"{count} after sequence {pseq} at byte count {pcount}: expected a higher "
-                    f"sequence s with byte count {pcount} + (s - {pseq}) x {packet_bytes}; "
-                    "not a DCA1000 packet recording with this packet size (packet_bytes), or "
-                    "the packets are out of order"
-                )
-        elif count % packet_bytes or count // packet_bytes != seq - 1:
-            raise CaptureError(
-                f"{where}: the first packet has sequence {seq} and byte count {count}: expected "
-                f"byte count (sequence - 1) x {packet_bytes}; not a DCA1000 packet recording "
-                "with this packet size (packet_bytes)?"
+        count = int.from_bytes(raw[pos + 4 : pos + HEADER_BYTES], "little")
+        if seq < 1 or count != (seq - 1) * pb:
+            hint = (
+                ""
+                if total is not None
+                else " (without total_bytes a short final packet must come last)"
             )
-        records.append((seq, count, pos + HEADER_BYTES, n))
+            raise CaptureError(
+                f"{_at(files, sizes, pos)}: packet header with sequence {seq} and byte count "
+                f"{count}: expected a sequence >= 1 and byte count (sequence - 1) x {pb} "
+                f"(packet_bytes); not a DCA1000 packet recording with this packet size, or the "
+                f"record before it was cut short{hint}"
+            )
+        if final_seq is not None and seq > final_seq:
+            raise CaptureError(
+                f"{_at(files, sizes, pos)}: packet with sequence {seq} and byte count {count} "
+                f"lies beyond the capture's {total} bytes (total_bytes), whose final packet is "
+                f"{final_seq}: expected sequence <= {final_seq}; the wrong set-up or packet size?"
+            )
+        want = final_len if seq == final_seq and final_len is not None else pb
+        n = min(want, left - HEADER_BYTES)
+        if n < want:
+            cut = left  # the file ends here; without total_bytes this may be the final packet
+        if n:
+            records.append((seq, pos + HEADER_BYTES, n))
         pos += HEADER_BYTES + n
-    end = records[-1][1] + records[-1][3]
-    if total_bytes is not None:
-        if total_bytes < end:
-            raise CaptureError(
-                f"{where}: the packets hold {end} bytes, more than the {total_bytes} expected"
-            )
-        end = total_bytes
-    out = np.zeros(end, dtype=np.uint8)
-    have = np.zeros(end, dtype=bool)
+    if not records:
+        raise CaptureError(
+            f"packet recording {where} ({len(raw)} bytes) holds no complete packet: expected "
+            f"{HEADER_BYTES}-byte headers, each followed by its data"
+        )
+
+    # every packet's copies, in arrival order
+    copies: dict[int, list[tuple[int, int]]] = {}
+    reordered = 0
+    top = 0
+    for seq, off, n in records:
+        if seq not in copies:
+            copies[seq] = []
+            reordered += seq < top
+            top = max(top, seq)
+        copies[seq].append((off, n))
+    if total is None and cut > HEADER_BYTES:
+        # the last record is short: the capture's final packet, unless a later packet or a
+        # longer copy of it arrived (then it was cut)
+        seq, off, n = records[-1]
+        if seq == top and n == max(m for _, m in copies[seq]):
+            cut = 0
+    duplicates = conflicts = 0
+    placed: dict[int, tuple[int, int]] = {}  # sequence -> (offset, length) of the copy kept
+    span_end = 0
+    for seq, got in copies.items():
+        off, n = max(got, key=lambda c: c[1])
+        span_end = max(span_end, (seq - 1) * pb + n)
+        if all(raw[o : o + m] == raw[off : off + m] for o, m in got):
+            placed[seq] = (off, n)
+            duplicates += len(got) - 1
+        else:
+            conflicts += 1  # which copy is right is unknown: the packet is lost
+    end = total if total is not None else span_end
+    if total is None and unit is not None and cut and end % unit:
+        end += unit - end % unit
+    try:
+        out = np.zeros(end, dtype=np.uint8)
+    except (MemoryError, ValueError):
+        source = "total_bytes" if total is not None else "the packets' byte counts"
+        raise CaptureError(
+            f"packet recording {where}: the stream would be {end} bytes ({source}), more than "
+            "memory holds: expected a capture that fits; the wrong set-up or packet size?"
+        ) from None
     buf = np.frombuffer(raw, dtype=np.uint8)
-    for _, count, off, n in records:
-        out[count : count + n] = buf[off : off + n]
-        have[count : count + n] = True
-    gaps = _runs(~have)
-    dropped = sum(-(-length // packet_bytes) for _, length in gaps)
+    gaps: list[tuple[int, int]] = []
+    at = 0
+    for seq in sorted(placed):
+        off, n = placed[seq]
+        start = (seq - 1) * pb
+        out[start : start + n] = buf[off : off + n]
+        if start > at:
+            gaps.append((at, start - at))
+        at = start + n
+    if end > at:
+        gaps.append((at, end - at))
     report = PacketReport(
-        packets=len(records), dropped=dropped, missing_bytes=int((~have).sum()), gaps=gaps
+        packets=len(records),
+        dropped=(final_seq if final_seq is not None else top) - len(copies),
+        missing_bytes=sum(n for _, n in gaps),
+        gaps=gaps,
+        duplicates=duplicates,
+        conflicts=conflicts,
+        reordered=reordered,
+        truncated_bytes=cut,
     )
     return out, report
-
-
-def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    if not mask.any():
-        return []
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    return [(int(a), int(b - a)) for a, b in zip(starts, stops, strict=True)]
 
 
 def write_packets(

@@ -4,16 +4,18 @@ A DCA1000 capture holds only words; what they mean is in the set-up the device r
 :func:`read_setup` takes from the mmWave Studio export the chirp profile, the frame, the channel
 masks, the ADC format and what decides the decoding (``iqSwapSel``, the lanes and their
 interleaving), checks the DCA1000's own ``cf.json`` against it, and raises an error naming the
-field's path in the file, the value found and what was expected for a missing, mistyped or
-inconsistent field; :func:`decode_words` turns the words into samples (real ADC data into the
-analytic signal). The rotor is not in these files. The fields read and the decoding rules are
-documented in :doc:`/captures`.
+field's path in the file, the value found and what was expected for a missing, mistyped,
+out-of-range or inconsistent field, and for a chirp :class:`rotsim.config.RadarConfig` would
+refuse (so a set-up that is read is one the pipeline runs); :func:`decode_words` turns the words
+into samples (real ADC data into the analytic signal). The rotor is not in these files. The
+fields read and the decoding rules are documented in :doc:`/captures`.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotsim import config as cfgmod
-from rotsim.io.dca1000 import CaptureError, Layout, decode
+from rotsim.io.dca1000 import CaptureError, Layout, _as_words, _quantise, decode
 
 __all__ = [
     "HPF1_HZ",
@@ -129,10 +131,15 @@ class _Reader:
                 cur = self._key(cur, name, walked, default)
                 if cur is _MISSING:
                     return default
-                if not isinstance(cur, list) or len(cur) <= int(idx):
+                here = ".".join(walked[:-1] + [name])
+                if not isinstance(cur, list):
                     raise CaptureError(
-                        f"{self.source}: {'.'.join(walked)} is missing: expected a list with "
-                        f"at least {int(idx) + 1} entries, got {_show(cur)}"
+                        f"{self.source}: {here} is {_show(cur)}, expected a JSON list"
+                    )
+                if len(cur) <= int(idx):
+                    raise CaptureError(
+                        f"{self.source}: {'.'.join(walked)} is missing: expected {here} to "
+                        f"hold at least {int(idx) + 1} entries, got {len(cur)}"
                     )
                 cur = cur[int(idx)]
             else:
@@ -160,9 +167,15 @@ class _Reader:
         if kind == "number":
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected a number")
-            if not np.isfinite(value):
-                raise CaptureError(f"{self.source}: {path} is {value}, expected a finite number")
-            return float(value)
+            try:
+                x = float(value)  # an int beyond float's range overflows
+            except OverflowError:
+                x = float("inf")
+            if not np.isfinite(x):
+                raise CaptureError(
+                    f"{self.source}: {path} is {_show(value)}, expected a finite number"
+                )
+            return x
         if kind == "int":
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
@@ -170,16 +183,19 @@ class _Reader:
                 raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected an integer")
             return int(value)
         if kind == "mask":  # "0xF", 15 or "15"
+            mask = None
             if isinstance(value, int) and not isinstance(value, bool):
-                return value
-            if isinstance(value, str):
+                mask = value
+            elif isinstance(value, str) and len(value) < 64:
                 try:
-                    return int(value, 0)
+                    mask = int(value, 0)
                 except ValueError:
                     pass
-            raise CaptureError(
-                f"{self.source}: {path} is {_show(value)}, expected a bit mask such as '0xF'"
-            )
+            if mask is None or mask < 0:
+                raise CaptureError(
+                    f"{self.source}: {path} is {_show(value)}, expected a bit mask such as '0xF'"
+                )
+            return mask
         if kind == "str":
             if not isinstance(value, str):
                 raise CaptureError(f"{self.source}: {path} is {_show(value)}, expected a string")
@@ -191,7 +207,10 @@ _MISSING = object()
 
 
 def _show(value: Any) -> str:
-    text = json.dumps(value) if not isinstance(value, str) else repr(value)
+    try:
+        text = json.dumps(value) if not isinstance(value, str) else repr(value)
+    except (ValueError, RecursionError):  # an int of more digits than str() allows
+        text = f"a {type(value).__name__}"
     return text if len(text) < 60 else text[:57] + "..."
 
 
@@ -201,12 +220,20 @@ def _bits(mask: int) -> tuple[int, ...]:
 
 def _load_json(path: str | os.PathLike[str], what: str) -> Any:
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise FileNotFoundError(f"{what} {str(p)!r} does not exist")
+    if not p.is_file():
+        raise CaptureError(f"{p}: the {what} is not a regular file")
     try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise CaptureError(f"{p}: not valid JSON ({exc})") from exc
+        # bytes: json finds the encoding (UTF-8 with or without a BOM, UTF-16, UTF-32)
+        return json.loads(p.read_bytes())
+    except UnicodeDecodeError as exc:
+        raise CaptureError(
+            f"{p}: not a JSON text (byte {exc.start} is not {exc.encoding}); expected the {what}"
+        ) from None
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, an int too long, nesting
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise CaptureError(f"{p}: not valid JSON ({text}); expected the {what}") from None
 
 
 def read_setup(
@@ -214,8 +241,17 @@ def read_setup(
 ) -> CaptureSetup:
     """Read a mmWave Studio JSON export (and optionally the DCA1000 ``cf.json``).
 
-    Raises :class:`rotsim.io.dca1000.CaptureError` naming the first missing, mistyped or
-    inconsistent field (see the module docstring for the fields read).
+    The chirp is checked as :class:`rotsim.config.RadarConfig` checks it (bounds, samples
+    inside the ramp, chirps inside the frame), so a set-up read is one the pipeline runs.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` or ``dca_config`` does not exist.
+    rotsim.io.dca1000.CaptureError
+        A file that is not JSON, or the first missing, mistyped, out-of-range or inconsistent
+        field: the message names the file, the field's path in it, the value found and what
+        was expected (see the module docstring for the fields read).
 
     Examples
     --------
@@ -223,8 +259,8 @@ def read_setup(
     >>> from rotsim.config import RadarConfig
     >>> p = write_setup(f"{tempfile.mkdtemp()}/capture.mmwave.json", RadarConfig(), lanes=2)
     >>> s = read_setup(p)
-    >>> s.samples, s.chirps, s.rx, s.layout, s.slope_hz_per_s
-    (256, 128, 4, '2lane', 29982000000000.0)
+    >>> s.samples, s.chirps, s.rx, s.layout, round(s.slope_hz_per_s / 1e12, 3)
+    (256, 128, 4, '2lane', 29.982)
     """
     doc = _load_json(path, "set-up file")
     r = _Reader(str(path))
@@ -256,6 +292,8 @@ def read_setup(
         if not 0 <= code < len(table):
             raise CaptureError(f"{path}: {prof}.{name} is {code}, expected a code 0-3")
     gain = r.get(doc, f"{prof}.rxGain_dB", "mask", default=None)
+    if gain is not None and gain > 0xFF:  # gain in bits 0-5, RF gain target in bits 6-7
+        raise CaptureError(f"{path}: {prof}.rxGain_dB is {gain:#x}, expected a byte (0x0-0xFF)")
 
     c0 = r.get(doc, f"{frame}.chirpStartIdx", "int")
     c1 = r.get(doc, f"{frame}.chirpEndIdx", "int")
@@ -272,17 +310,20 @@ def read_setup(
     rx_mask = r.get(doc, f"{chan}.rxChannelEn", "mask")
     tx_mask = r.get(doc, f"{chan}.txChannelEn", "mask")
     rx_ch, tx_ch = _bits(rx_mask), _bits(tx_mask)
-    if not rx_ch or max(rx_ch) > 3:
+    if not 0x1 <= rx_mask <= 0xF:  # four receivers, Rx1 in bit 0
         raise CaptureError(
             f"{path}: {chan}.rxChannelEn is {rx_mask:#x}, expected a mask in 0x1-0xF"
         )
-    if not tx_ch:
-        raise CaptureError(f"{path}: {chan}.txChannelEn is {tx_mask:#x}, expected one Tx or more")
+    if not 0x1 <= tx_mask <= 0x7:  # three transmitters
+        raise CaptureError(
+            f"{path}: {chan}.txChannelEn is {tx_mask:#x}, expected a mask in 0x1-0x7 (one Tx "
+            "or more)"
+        )
     fmt_rx = r.get(doc, f"{fmt}.rxChannelEn", "mask", default=rx_mask)
     if fmt_rx != rx_mask:
         raise CaptureError(
             f"{path}: {fmt}.rxChannelEn is {fmt_rx:#x} but {chan}.rxChannelEn is {rx_mask:#x}: "
-            "the receivers captured must be those enabled"
+            "expected the same mask (the receivers captured are those enabled)"
         )
     iq_swap = r.get(doc, f"{fmt}.iqSwapSel", "int")
     interleave = r.get(doc, f"{fmt}.chInterleave", "int")
@@ -340,7 +381,7 @@ def read_setup(
     if lanes == 4 and len(rx_ch) != 4:
         raise CaptureError(
             f"{path}: 4 LVDS lanes carry one receiver each, but {chan}.rxChannelEn is "
-            f"{rx_mask:#x} ({len(rx_ch)} receivers)"
+            f"{rx_mask:#x} ({len(rx_ch)} receivers): expected 0xf"
         )
     complex_adc = adc_fmt == 1
     if lanes == 2 and complex_adc and samples % 2:
@@ -364,20 +405,27 @@ def read_setup(
         mode = rc.get(cf, "DCA1000Config.lvdsMode", "int")
         bits = rc.get(cf, "DCA1000Config.dataFormatMode", "int")
         if LVDS_MODE_LANES.get(mode) != lanes:
+            want_mode = {v: k for k, v in LVDS_MODE_LANES.items()}[lanes]
             raise CaptureError(
                 f"{dca_config}: DCA1000Config.lvdsMode is {mode} "
                 f"({LVDS_MODE_LANES.get(mode, 'unknown')} lanes) but the set-up's {lane} "
-                f"enables {lanes} lanes"
+                f"enables {lanes} lanes: expected lvdsMode {want_mode}"
             )
         if DATA_FORMAT_BITS.get(bits) != adc_bits:
+            want_bits = {v: k for k, v in DATA_FORMAT_BITS.items()}[adc_bits]
             raise CaptureError(
                 f"{dca_config}: DCA1000Config.dataFormatMode is {bits} "
                 f"({DATA_FORMAT_BITS.get(bits, 'unknown')} bits) but the set-up's {fmt}.adcBits "
-                f"gives {adc_bits} bits"
+                f"gives {adc_bits} bits: expected dataFormatMode {want_bits}"
             )
         max_mb = rc.get(cf, "DCA1000Config.captureConfig.maxRecFileSize_MB", "number", default=None)
+        if max_mb is not None and max_mb <= 0:
+            raise CaptureError(
+                f"{dca_config}: DCA1000Config.captureConfig.maxRecFileSize_MB is {max_mb:g}, "
+                "expected a positive size"
+            )
 
-    return CaptureSetup(
+    setup = CaptureSetup(
         f0_hz=f0 * 1e9,
         slope_hz_per_s=slope * 1e12,
         idle_s=idle * 1e-6,
@@ -400,6 +448,31 @@ def read_setup(
         max_file_mb=max_mb,
         source=str(path),
     )
+    try:
+        setup.radar_config()
+    except cfgmod.ConfigError as exc:
+        fields = {
+            "samples": [f"{prof}.numAdcSamples"],
+            "chirps": [f"{frame}.numLoops", f"{frame}.chirpStartIdx", f"{frame}.chirpEndIdx"],
+            "frames": [f"{frame}.numFrames"],
+            "f0_hz": [f"{prof}.startFreqConst_GHz"],
+            "slope_hz_per_s": [f"{prof}.freqSlopeConst_MHz_usec"],
+            "idle_s": [f"{prof}.idleTimeConst_usec"],
+            "adc_start_s": [f"{prof}.adcStartTimeConst_usec"],
+            "ramp_end_s": [f"{prof}.rampEndTime_usec"],
+            "sample_rate_hz": [f"{prof}.digOutSampleRate"],
+            "frame_period_s": [f"{frame}.framePeriodicity_msec"],
+            "hpf1_hz": [f"{prof}.hpfCornerFreq1"],
+            "hpf2_hz": [f"{prof}.hpfCornerFreq2"],
+            "if_gain_db": [f"{prof}.rxGain_dB"],
+        }
+        text = str(exc)
+        named = [f for k, v in fields.items() if re.search(rf"\b{k}\b", text) for f in v]
+        which = f"{', '.join(named)}: " if named else ""
+        raise CaptureError(
+            f"{path}: {which}not a chirp the pipeline can run ({text}, in SI units)"
+        ) from None
+    return setup
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,7 +512,7 @@ def decode_words(words: NDArray[np.int16], setup: CaptureSetup) -> NDArray[np.co
     >>> decode_words(np.array([5, 6, 1, 2], np.int16), s).ravel().tolist()  # Q first
     [(1+5j), (2+6j)]
     """
-    w = _sign_extend(np.asarray(words, dtype=np.int16), setup.adc_bits)
+    w = _sign_extend(_as_words(words), setup.adc_bits)
     per = setup.words_per_frame
     if w.size == 0 or w.size % per:
         raise CaptureError(
@@ -463,17 +536,34 @@ def decode_words(words: NDArray[np.int16], setup: CaptureSetup) -> NDArray[np.co
 
 def encode_words(iq: NDArray[Any], setup: CaptureSetup) -> NDArray[np.int16]:
     """The inverse of :func:`decode_words` for complex set-ups (12/14-bit words are written in
-    their low bits, as the DCA1000 does); real set-ups take the real part of ``iq``."""
+    their low bits, as the DCA1000 does); real set-ups take the real part of ``iq``.
+
+    ``iq`` has shape (frames, chirps, rx, samples) with the set-up's chirps, rx and samples;
+    values are rounded half to even and saturate at the ADC's range.
+
+    Raises
+    ------
+    CaptureError
+        ``iq`` of another shape.
+    ValueError
+        Non-finite values.
+    """
     from rotsim.io.dca1000 import encode
 
     x = np.asarray(iq)
+    want = (setup.chirps, setup.rx, setup.samples)
+    if x.ndim != 4 or x.shape[1:] != want:
+        raise CaptureError(
+            f"iq has shape {x.shape}, expected (frames, {', '.join(map(str, want))}) (frames, "
+            "chirps, rx, samples) as the set-up says"
+        )
     if setup.complex_adc:
         if setup.iq_swap:
             x = np.imag(x) + 1j * np.real(x)
         w = encode(x, layout=setup.layout)
     else:
-        re = np.clip(np.rint(np.real(x)), -32768, 32767).astype(np.int16)
-        w = (re.transpose(0, 1, 3, 2) if setup.lanes == 4 else re).reshape(-1)
+        real = _quantise(np.real(x), "iq")
+        w = (real.transpose(0, 1, 3, 2) if setup.lanes == 4 else real).reshape(-1)
     if setup.adc_bits < 16:
         lo, hi = -(1 << (setup.adc_bits - 1)), (1 << (setup.adc_bits - 1)) - 1
         v = np.clip(w.astype(np.int32), lo, hi) & ((1 << setup.adc_bits) - 1)
@@ -499,6 +589,11 @@ def setup_dict(
         raise ValueError(f"lanes is {lanes}, expected 2 or 4")
     if lanes == 4 and cfg.rx != 4:
         raise ValueError(f"4 lanes carry 4 receivers; cfg.rx is {cfg.rx}")
+    if not 1 <= cfg.rx <= 4:
+        raise ValueError(f"the device has 4 receivers (rxChannelEn 0x1-0xF); cfg.rx is {cfg.rx}")
+    gain = round(float(cfg.if_gain_db))
+    if not 0 <= gain <= 0x3F:  # rxGain_dB keeps the gain in 6 bits: no silent wrap
+        raise ValueError(f"rxGain_dB holds 0-63 dB; cfg.if_gain_db is {float(cfg.if_gain_db):g}")
     samples = cfg.samples
     rx_mask = (1 << cfg.rx) - 1
 
@@ -542,7 +637,7 @@ def setup_dict(
                                 "digOutSampleRate": round(float(cfg.sample_rate_hz) / 1e3, 3),
                                 "hpfCornerFreq1": code(float(cfg.hpf1_hz), HPF1_HZ, "hpf1_hz"),
                                 "hpfCornerFreq2": code(float(cfg.hpf2_hz), HPF2_HZ, "hpf2_hz"),
-                                "rxGain_dB": f"{round(float(cfg.if_gain_db)) & 0x3F:#x}",
+                                "rxGain_dB": f"{gain:#x}",
                             }
                         }
                     ],

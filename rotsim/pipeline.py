@@ -167,7 +167,7 @@ def process_capture(
     progress: bool = False,
     profiles: bool = False,
 ) -> xr.Dataset:
-    """Read a DCA1000 capture by memory map in chunks of frames and make its map
+    """Read a DCA1000 capture in chunks of frames and make its map
     (``profiles``: with each frame's complex range profile, for the focus)."""
     cap = dca1000.open_capture(
         paths,
@@ -262,15 +262,9 @@ def process_setup_capture(
         size = stream.size
     else:
         sizes = [dca1000.file_size(Path(p)) for p in files]  # its missing-file errors
-        mm = [
-            np.memmap(p, dtype=np.uint8, mode="r") for p, n in zip(files, sizes, strict=True) if n
-        ]
-        starts = list(np.cumsum([0] + [int(n) for n in sizes if n][:-1]))
-
-        def read(lo: int, hi: int) -> np.ndarray:
-            return dca1000.read_span(mm, starts, lo, hi)
-
-        size = sum(sizes)
+        on_disk = dca1000.ByteStream([Path(p) for p in files], sizes)  # bounded memory
+        read = on_disk.read
+        size = on_disk.size
     whole, rem = divmod(size, fb)
     if rem or whole == 0:
         hint = ""

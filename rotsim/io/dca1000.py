@@ -49,7 +49,7 @@ __all__ = [
     "encode",
     "frame_nbytes",
     "open_capture",
-    "read_span",
+    "ByteStream",
     "write_capture",
 ]
 
@@ -415,7 +415,7 @@ def write_capture(path: PathLike, iq: ArrayLike | Iterable[ArrayLike], *, layout
 
 
 class Capture:
-    """A memory-mapped DCA1000 capture, one file or several split files read as one stream.
+    """An open DCA1000 capture, one file or several split files read as one stream.
 
     Made by :func:`open_capture`; nothing is read into memory until :meth:`read` or
     :meth:`chunks` asks for frames. Usable as a context manager (:meth:`close` on exit).
@@ -437,7 +437,7 @@ class Capture:
     def __init__(
         self,
         paths: Sequence[Path],
-        maps: Sequence[np.memmap],
+        stream: ByteStream,
         *,
         samples: int,
         chirps: int,
@@ -452,9 +452,7 @@ class Capture:
         self.layout: Layout = layout
         self.frames = frames
         self.frame_nbytes = frame_nbytes(samples=samples, chirps=chirps, rx=rx)
-        self._maps: tuple[np.memmap, ...] = tuple(maps)
-        sizes = [int(m.size) for m in self._maps]
-        self._starts: list[int] = [sum(sizes[:k]) for k in range(len(sizes))]
+        self._stream = stream
         self._closed = False
 
     @property
@@ -480,13 +478,13 @@ class Capture:
         self.close()
 
     def close(self) -> None:
-        """Drop the memory maps (the files are unmapped once no reference remains)."""
-        self._maps = ()
+        """Close the files."""
+        self._stream.close()
         self._closed = True
 
     def _bytes(self, lo: int, hi: int) -> NDArray[np.uint8]:
         """Bytes ``[lo, hi)`` of the concatenated stream."""
-        return read_span(self._maps, self._starts, lo, hi)
+        return self._stream.read(lo, hi)
 
     def read(self, start: int = 0, stop: int | None = None) -> NDArray[np.complex64]:
         """Read frames ``start:stop`` (slice semantics: negative indices count from the end,
@@ -557,24 +555,76 @@ class Capture:
             yield start, self.read(start, min(start + n, self.frames))
 
 
-def read_span(
-    maps: Sequence[NDArray[np.uint8]], starts: Sequence[int], lo: int, hi: int
-) -> NDArray[np.uint8]:
-    """Bytes ``[lo, hi)`` of byte arrays ``maps`` read as one stream (``starts``: each one's
-    offset in it), e.g. the memory maps of a split capture's files."""
-    pieces: list[NDArray[np.uint8]] = []
-    k = bisect.bisect_right(list(starts), lo) - 1
-    while lo < hi:
-        m = maps[k]
-        base = starts[k]
-        a = lo - base
-        b = min(hi - base, int(m.size))
-        pieces.append(m[a:b])
-        lo = base + b
-        k += 1
-    if not pieces:
-        return np.empty(0, dtype=np.uint8)
-    return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+class ByteStream:
+    """Files read as one byte stream, a span at a time, by positional reads.
+
+    Each read copies its span into a new array, and nothing else stays in the process: a memory
+    map would keep every page it has read mapped (and counted in the process's resident
+    memory) until it is dropped, so reading a 5 GB capture through one costs 5 GB of RSS.
+
+    Parameters
+    ----------
+    paths : sequence of pathlib.Path
+        The parts in stream order (a span may straddle two parts).
+    sizes : sequence of int
+        Their sizes in bytes, as checked by the caller (the stream is their concatenation).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> _ = (folder / "a").write_bytes(b"abc"), (folder / "b").write_bytes(b"defg")
+    >>> s = ByteStream([folder / "a", folder / "b"], [3, 4])
+    >>> bytes(s.read(2, 5))
+    b'cde'
+    >>> s.close()
+    """
+
+    def __init__(self, paths: Sequence[Path], sizes: Sequence[int]) -> None:
+        if len(paths) != len(sizes):
+            raise ValueError(f"{len(paths)} paths but {len(sizes)} sizes")
+        self.paths = tuple(Path(p) for p in paths)
+        self.sizes = tuple(int(n) for n in sizes)
+        self.size = sum(self.sizes)
+        self._starts = [sum(self.sizes[:k]) for k in range(len(self.sizes))]
+        self._files: dict[int, Any] = {}
+
+    def read(self, lo: int, hi: int) -> NDArray[np.uint8]:
+        """Bytes ``[lo, hi)`` of the stream (``0 <= lo <= hi <= size``)."""
+        if not 0 <= lo <= hi <= self.size:
+            raise ValueError(f"span [{lo}, {hi}) is outside the stream of {self.size} bytes")
+        out = np.empty(hi - lo, dtype=np.uint8)
+        k = max(bisect.bisect_right(self._starts, lo) - 1, 0)
+        at = 0
+        while lo < hi:
+            base = self._starts[k]
+            a = lo - base
+            b = min(hi - base, self.sizes[k])
+            if b > a:
+                fh = self._files.get(k)
+                if fh is None:
+                    fh = self._files[k] = open(self.paths[k], "rb")  # noqa: SIM115 (kept open)
+                fh.seek(a)
+                view = memoryview(out.data)[at : at + b - a]  # type: ignore[arg-type]
+                got = fh.readinto(view)
+                if got != b - a:  # the file shrank after it was checked
+                    raise CaptureError(
+                        f"{self.paths[k]}: expected {b - a} bytes at offset {a}, read {got}: "
+                        "the file changed while it was read"
+                    )
+                at += b - a
+            lo = base + b
+            k += 1
+        return out
+
+    def close(self) -> None:
+        """Close the files (a later read opens them again)."""
+        for fh in self._files.values():
+            fh.close()
+        self._files.clear()
+
+    def __del__(self) -> None:
+        self.close()
 
 
 def file_size(p: Path) -> int:
@@ -598,7 +648,7 @@ def open_capture(
     layout: Layout,
     frames: int | None = None,
 ) -> Capture:
-    """Open a DCA1000 raw capture as a read-only memory map.
+    """Open a DCA1000 raw capture for reading, a span of frames at a time (bounded memory).
 
     Parameters
     ----------
@@ -676,5 +726,5 @@ def open_capture(
             )
         n_frames = frames
 
-    maps = [np.memmap(p, dtype=np.uint8, mode="r") for p in paths]
-    return Capture(paths, maps, samples=s, chirps=c, rx=r, layout=lay, frames=n_frames)
+    stream = ByteStream(paths, sizes)
+    return Capture(paths, stream, samples=s, chirps=c, rx=r, layout=lay, frames=n_frames)

@@ -38,7 +38,8 @@ from rotsim import config as cfgmod
 from rotsim import jaxcache
 from rotsim import scene as scenemod
 from rotsim.atomic import atomic_path
-from rotsim.site import SITE_KEYS
+from rotsim.presets import SITE_NAMES
+from rotsim.site import SITE_KEYS, SiteError, check_count, check_number
 
 __all__ = [
     "ESTIMATORS",
@@ -82,6 +83,10 @@ RENAMED_RADAR_KEYS = {
 }
 GATE_M, GATE_DEG = 3.0, 20.0  # matching gate, as table3's
 DEFAULT_BATCH = 4
+# a grid's sizes: more is a typo (a tiny step, a count of 10**18), refused before it is made
+MAX_AXIS = 10_000  # values of one axis
+MAX_POINTS = 1_000_000  # points of a grid: its axes' values and its seeds
+MAX_SEED = 2**32 - 1  # a seed is folded into the random key as a uint32
 
 
 class GridError(ValueError):
@@ -164,45 +169,54 @@ class Grid:
 
 
 def load_grid(path: str | Path) -> Grid:
-    """Read and check a grid TOML file (see the module docstring)."""
+    """Read and check a grid TOML file (see the module docstring).
+
+    Raises
+    ------
+    GridError
+        For a missing file, one that is not UTF-8 or not TOML, and every error of
+        :func:`parse_grid`; the message begins with the file's name.
+    """
     path = Path(path)
     if not path.is_file():
         raise GridError(f"grid file {str(path)!r} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise GridError(f"{path}: not a UTF-8 text file: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise GridError(f"{path}: not valid TOML: {exc}") from exc
     return parse_grid(data, base=path.parent, source=str(path))
 
 
-def _values(name: str, v: Any, *, kind: type | tuple[type, ...] = (int, float)) -> list[Any]:
-    """A grid value as its list of values (one for a fixed value)."""
+def _check(check: Callable[[Any], Any], x: Any) -> Any:
+    """``check(x)``, its error (which names the table and the key) a GridError."""
+    try:
+        return check(x)
+    except (cfgmod.ConfigError, scenemod.SceneError, SiteError) as exc:
+        raise GridError(str(exc)) from exc
+
+
+def _values(
+    name: str,
+    v: Any,
+    *,
+    kind: type | tuple[type, ...] = (int, float),
+    check: Callable[[Any], Any] | None = None,
+) -> list[Any]:
+    """A grid value as its list of values (one for a fixed value), each checked on its own by
+    ``check`` (which returns the value as it is kept)."""
+    kinds = kind if isinstance(kind, tuple) else (kind,)
     if isinstance(v, dict):
-        extra = set(v) - {"start", "stop", "num", "step"}
-        if extra or not {"start", "stop"} <= set(v) or ("num" in v) == ("step" in v):
-            raise GridError(
-                f"{name} = {v!r}: a range is {{start, stop, num}} or {{start, stop, step}}"
-            )
-        start, stop = _number(f"{name}.start", v["start"]), _number(f"{name}.stop", v["stop"])
-        if "num" in v:
-            num = v["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-                raise GridError(f"{name}.num is {num!r}, expected an integer >= 1")
-            vals = np.linspace(start, stop, num)
-        else:
-            step = _number(f"{name}.step", v["step"])
-            if step == 0 or (stop - start) / step < 0:
-                raise GridError(f"{name}.step is {step!r}: it must go from start towards stop")
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
-            vals = start + step * np.arange(n)
-        ints = all(isinstance(v[k], int) for k in ("start", "stop", "step") if k in v)
-        if ints and "num" not in v:
-            return [int(round(x)) for x in vals]
-        return [float(x) for x in vals]
-    items = v if isinstance(v, list) else [v]
+        if not set(kinds) & {int, float}:
+            raise GridError(f"{name} = {v!r}: a range is for numbers; give a list")
+        items = _range(name, v, ints=kinds == (int,))
+    else:
+        items = v if isinstance(v, list) else [v]
     if not items:
         raise GridError(f"{name} is an empty list: give at least one value")
-    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if len(items) > MAX_AXIS:
+        raise GridError(f"{name} has {len(items)} values: expected at most {MAX_AXIS}")
     for x in items:
         # TOML booleans are ints to Python: a number field must not take true/false
         wrong = isinstance(x, bool) != (bool in kinds) or not isinstance(x, kinds)
@@ -211,19 +225,67 @@ def _values(name: str, v: Any, *, kind: type | tuple[type, ...] = (int, float)) 
                 kinds[0] if len(kinds) == 1 else float, "a number"
             )
             raise GridError(f"{name} has {x!r}, expected {expected}")
-    return list(items)
+    return [_check(check, x) for x in items] if check is not None else list(items)
+
+
+def _range(name: str, v: dict[str, Any], *, ints: bool) -> list[Any]:
+    """The values of a range, ``{start, stop, num}`` or ``{start, stop, step}``; integers
+    where every bound is one (or, for an integer key, where every value is one)."""
+    extra = set(v) - {"start", "stop", "num", "step"}
+    if extra or not {"start", "stop"} <= set(v) or ("num" in v) == ("step" in v):
+        raise GridError(f"{name} = {v!r}: a range is {{start, stop, num}} or {{start, stop, step}}")
+    start, stop = _number(f"{name}.start", v["start"]), _number(f"{name}.stop", v["stop"])
+    if "num" in v:
+        num = v["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_AXIS:
+            text = cfgmod.number_text(num) if isinstance(num, int) else repr(num)
+            raise GridError(f"{name}.num is {text}, expected an integer >= 1 and <= {MAX_AXIS}")
+        vals = np.linspace(start, stop, num)
+    else:
+        step = _number(f"{name}.step", v["step"])
+        count = (stop - start) / step if step != 0 else -1.0
+        if count < 0:
+            raise GridError(f"{name}.step is {step!r}: it must go from start towards stop")
+        if not count < MAX_AXIS:  # before the values are made: a tiny step would not end
+            raise GridError(
+                f"{name}.step is {step!r}: {count:.3g} steps from start to stop, expected at "
+                f"most {MAX_AXIS}"
+            )
+        vals = start + step * np.arange(int(math.floor(count + 1e-9)) + 1)
+    exact = all(isinstance(v[k], int) for k in ("start", "stop", "step") if k in v)
+    if ints:  # an integer key: whole values are its integers, others its error
+        odd = [float(x) for x in vals if not float(x).is_integer()]
+        if odd:
+            raise GridError(f"{name} = {v!r} has {odd[0]!r}, expected an integer")
+    if (exact and "num" not in v) or ints:
+        return [int(round(x)) for x in vals]
+    return [float(x) for x in vals]
 
 
 def _number(name: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise GridError(f"{name} is {v!r}, expected a number")
-    return float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # an integer beyond every float
+        x = math.inf
+    if not math.isfinite(x):
+        raise GridError(f"{name} is {cfgmod.number_text(v)}, expected a finite number")
+    return x
 
 
 def _unknown(where: str, got: Iterable[str], allowed: Sequence[str]) -> None:
     for k in got:
         if k not in allowed:
             raise GridError(f"unknown key {where + k!r}: expected one of {', '.join(allowed)}")
+
+
+def _table(data: dict[str, Any], name: str) -> dict[str, Any]:
+    """The grid's table ``name`` ({} when absent)."""
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise GridError(f"[{name}] must be a table; got {table!r}")
+    return table
 
 
 def _grid_targets(targets: Any) -> dict[str, list[Any]]:
@@ -233,7 +295,7 @@ def _grid_targets(targets: Any) -> dict[str, list[Any]]:
         raise GridError('target must be an array of tables: [[target]] kind = "map" ...')
     values: dict[str, list[Any]] = {}
     scene_kinds = tuple(scenemod.KINDS)
-    kinds = []
+    kinds, names = [], []
     for i, t in enumerate(targets):
         where = f"target[{i}]"
         if not isinstance(t, dict):
@@ -270,24 +332,41 @@ def _grid_targets(targets: Any) -> dict[str, list[Any]]:
         name = t.get("name")
         if name is not None and not isinstance(name, str):
             raise GridError(f"{where}.name is {name!r}, expected a string")
+        # the outputs are matched by name (a map target's default is target-<i>)
+        own = name if name is not None else (f"target-{i}" if is_map else None)
+        if own is not None and own in names:
+            raise GridError(
+                f"{where}.name is {own!r}, target[{names.index(own)}]'s too: expected a name of "
+                "its own"
+            )
+        names.append(own)
         if is_map:
             for k, v in t.items():
                 if k in MAP_COLUMNS:
-                    values[f"targets.{i}.{k}"] = [float(x) for x in _values(f"{where}.{k}", v)]
+                    limits = scenemod.MAP_TARGET_LIMITS
+                    check = _target_check(where, k, limits)
+                    values[f"targets.{i}.{k}"] = _values(f"{where}.{k}", v, check=check)
             if name is not None:
                 values[f"targets.{i}.name"] = [name]
             continue
         for k, v in t.items():
+            if k in scenemod.PERSON_KEYS and set(kind) != {"person"}:
+                raise GridError(
+                    f"{where}.{k} is a person's: the target's kind is "
+                    f"{' or '.join(repr(x) for x in kind)}"
+                )
             if k == "kind":
                 values[f"target.{i}.kind"] = kind
             elif k == "name":
                 values[f"target.{i}.name"] = [name]
             elif k == "swerling":
-                values[f"target.{i}.{k}"] = _values(f"{where}.{k}", v, kind=int)
+                check = _swerling_check(where)
+                values[f"target.{i}.{k}"] = _values(f"{where}.{k}", v, kind=int, check=check)
             elif k == "velocity_mps":
-                values[f"target.{i}.{k}"] = _velocities(f"{where}.{k}", v)
+                values[f"target.{i}.{k}"] = _velocities(f"{where}.{k}", v, where)
             else:
-                values[f"target.{i}.{k}"] = [float(x) for x in _values(f"{where}.{k}", v)]
+                check = _target_check(where, k, scenemod.TARGET_LIMITS)
+                values[f"target.{i}.{k}"] = _values(f"{where}.{k}", v, check=check)
     if any(kinds) and not all(kinds):
         raise GridError(
             'the grid mixes kind = "map" targets with the scene\'s kinds: give one or the other'
@@ -295,47 +374,97 @@ def _grid_targets(targets: Any) -> dict[str, list[Any]]:
     return values
 
 
-def _velocities(name: str, v: Any) -> list[Any]:
+def _target_check(where: str, key: str, limits: dict) -> Callable[[Any], float]:
+    return lambda x: scenemod.target_number(where, key, x, limits=limits)
+
+
+def _swerling_check(where: str) -> Callable[[Any], int]:
+    return lambda x: scenemod.check_swerling(where, x)
+
+
+def _velocities(name: str, v: Any, where: str) -> list[Any]:
     """A grid's velocity_mps: radial speeds, or [vx, vy, vz] vectors in a list."""
     if isinstance(v, list) and len(v) == 3 and all(not isinstance(x, list | dict) for x in v):
         raise GridError(
             f"{name} = {v!r} is ambiguous in a grid, where a list is an axis: write one vector "
             "as [[vx, vy, vz]] and an axis of three radial speeds as {start, stop, num = 3}"
         )
+    check = _target_check(where, "velocity_mps", scenemod.TARGET_LIMITS)
     items = v if isinstance(v, list) else [v]
     out: list[Any] = []
     for x in items:
         if isinstance(x, list):
-            out.append([_number(name, c) for c in x])
+            if len(x) != 3:
+                raise GridError(f"{name} has {x!r}, expected a radial speed or [vx, vy, vz]")
+            out.append([_check(check, _number(name, c)) for c in x])
         else:
-            out.extend(float(y) for y in _values(name, x))
+            out.extend(_values(name, x, check=check))
     if not out:
         raise GridError(f"{name} is an empty list: give at least one value")
     return out
 
 
+def _scene_spec(base: Path) -> Callable[[Any], str]:
+    """A check of a ``[scene] scenes`` value: a Table 2 case or a scene file (relative to the
+    grid's folder) that reads."""
+
+    def check(spec: str) -> str:
+        path = spec if spec.startswith("table2:") or Path(spec).is_absolute() else base / spec
+        try:
+            scenemod.load_scene(str(path))
+        except scenemod.SceneError as exc:
+            raise GridError(f"scene.scenes has {spec!r}: {exc}") from exc
+        return spec
+
+    return check
+
+
 def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "grid") -> Grid:
-    """Check a grid's tables and keys and resolve its values (the schema: ``docs/files.md``)."""
+    """Check a grid's tables and keys and resolve its values (the schema: ``docs/files.md``).
+
+    Every value is checked on its own here (its type and its key's bounds, as a scene file's
+    reader checks it), so that a bad file fails before anything runs; what depends on the
+    values together (the samples inside the ramp) is the point's, which records the error.
+
+    Raises
+    ------
+    GridError
+        For an unknown or renamed table or key, a table that is not one, a value of the wrong
+        type or out of its key's range, a bad range, or too many values or points; the
+        message begins with ``source`` and names the table and the key.
+    """
+    try:
+        return _parse_grid(data, base=Path(base), source=source)
+    except GridError as exc:
+        raise GridError(f"{source}: {exc}") from exc
+
+
+def _parse_grid(data: dict[str, Any], *, base: Path, source: str) -> Grid:
+    if not isinstance(data, dict):
+        raise GridError(f"a grid is a table of tables; got {data!r}")
     for table in data:
         if table in RENAMED_TABLES:
             written = "[[targets]]" if table == "targets" else f"[{table}]"
             raise GridError(
-                f"{source}: the grid's {written} is {RENAMED_TABLES[table]} now, the tables and "
-                "keys of a scene file"
+                f"the grid's {written} is {RENAMED_TABLES[table]} now, the tables and keys of "
+                "a scene file"
             )
     _unknown("", data, TABLES)
-    sweep = data.get("sweep", {})
+    sweep = _table(data, "sweep")
     _unknown("sweep.", sweep, SWEEP_KEYS)
     seeds_v = sweep.get("seeds", 1)
     if isinstance(seeds_v, int) and not isinstance(seeds_v, bool):
-        if seeds_v < 1:
-            raise GridError(f"sweep.seeds is {seeds_v}, expected a count >= 1 or a list")
+        if not 1 <= seeds_v <= MAX_POINTS:
+            raise GridError(
+                f"sweep.seeds is {cfgmod.number_text(seeds_v)}, expected a count >= 1 and "
+                f"<= {MAX_POINTS} or a list"
+            )
         seeds = list(range(seeds_v))
-    elif (
-        isinstance(seeds_v, list)
-        and seeds_v
-        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_v)
-    ):
+    elif isinstance(seeds_v, list) and seeds_v:
+        for x in seeds_v:
+            if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= MAX_SEED:
+                text = cfgmod.number_text(x) if isinstance(x, int) else repr(x)
+                raise GridError(f"sweep.seeds has {text}, expected a seed >= 0 and <= {MAX_SEED}")
         seeds = sorted(set(seeds_v))
     else:
         raise GridError(f"sweep.seeds is {seeds_v!r}, expected a count or a list of seeds >= 0")
@@ -350,11 +479,12 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
     if mode not in MODES:
         raise GridError(f"sweep.mode is {mode!r}, expected one of {', '.join(MODES)}")
     batch = sweep.get("batch", DEFAULT_BATCH)
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise GridError(f"sweep.batch is {batch!r}, expected an integer >= 1")
+    if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= MAX_POINTS:
+        text = cfgmod.number_text(batch) if isinstance(batch, int) else repr(batch)
+        raise GridError(f"sweep.batch is {text}, expected an integer >= 1 and <= {MAX_POINTS}")
 
     values: dict[str, list[Any]] = {}
-    radar = data.get("radar", {})
+    radar = _table(data, "radar")
     for k in radar:
         if k in RENAMED_RADAR_KEYS:
             raise GridError(
@@ -369,46 +499,34 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
         )
     for k, v in radar.items():
         kind = int if k in cfgmod.STATIC_FIELDS else (int, float)
-        vals = _values(f"radar.{k}", v, kind=kind)
-        values[f"config.{k}"] = [x if k in cfgmod.STATIC_FIELDS else float(x) for x in vals]
-    beam = data.get("beam", {})
+        check = _radar_check(k)
+        values[f"config.{k}"] = _values(f"radar.{k}", v, kind=kind, check=check)
+    beam = _table(data, "beam")
     _unknown("beam.", beam, scenemod.BEAM_KEYS)
     for k, v in beam.items():
-        values[f"radar.{k}"] = [float(x) for x in _values(f"beam.{k}", v)]
-    clutter = data.get("clutter", {})
+        values[f"radar.{k}"] = _values(f"beam.{k}", v, check=_beam_check(k))
+    clutter = _table(data, "clutter")
     _unknown("clutter.", clutter, scenemod.CLUTTER_KEYS)
-    for k, v in clutter.items():
-        if k == "enabled":
-            values["radar.clutter"] = _values("clutter.enabled", v, kind=bool)
-        elif k in ("angles", "bright"):
-            values[f"clutter.{k}"] = _values(f"clutter.{k}", v, kind=int)
-        else:
-            values[f"clutter.{k}"] = [float(x) for x in _values(f"clutter.{k}", v)]
-    if False in values.get("radar.clutter", []) and any(k.startswith("clutter.") for k in values):
-        raise GridError(
-            "clutter.enabled = false takes no other [clutter] key: give one or the other"
-        )
-    leakage = data.get("leakage", {})
+    for k, v in _clutter_values("clutter", clutter).items():
+        values["radar.clutter" if k == "enabled" else f"clutter.{k}"] = v
+    leakage = _table(data, "leakage")
     _unknown("leakage.", leakage, scenemod.LEAKAGE_KEYS)
     for k, v in leakage.items():
-        values[f"leakage.{k}"] = [float(x) for x in _values(f"leakage.{k}", v)]
-    site = data.get("site", {})
-    if not isinstance(site, dict):
-        raise GridError(f"[site] must be a table; got {site!r}")
+        values[f"leakage.{k}"] = _values(f"leakage.{k}", v, check=_leakage_check(k))
+    site = _table(data, "site")
     _unknown("site.", site, ("preset", *SITE_KEYS, "clutter"))
     for k, v in site.items():
         if k == "preset":
-            values["site.preset"] = _values("site.preset", v, kind=str)
+            values["site.preset"] = _values("site.preset", v, kind=str, check=_preset_check)
         elif k == "clutter":
             if not isinstance(v, dict):
                 raise GridError(f"site.clutter must be a table; got {v!r}")
-            for ck, cv in v.items():
-                kind = bool if ck == "enabled" else (int if ck in ("angles", "bright") else float)
-                vals = _values(f"site.clutter.{ck}", cv, kind=kind)
-                values[f"site.clutter.{ck}"] = [float(x) if kind is float else x for x in vals]
+            _unknown("site.clutter.", v, scenemod.CLUTTER_KEYS)
+            for ck, cv in _clutter_values("site.clutter", v).items():
+                values[f"site.clutter.{ck}"] = cv
         else:
-            values[f"site.{k}"] = [float(x) for x in _values(f"site.{k}", v)]
-    simulator = data.get("simulator", {})
+            values[f"site.{k}"] = _values(f"site.{k}", v, check=_site_check("site", k))
+    simulator = _table(data, "simulator")
     _unknown("simulator.", simulator, SIMULATOR_KEYS)
     for k, v in simulator.items():
         values[f"radar.{k}"] = _values(f"simulator.{k}", v, kind=bool)
@@ -417,15 +535,23 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
     if "target" in data:
         values.update(_grid_targets(data["target"]))
     elif "scene" in data:
-        scene = data["scene"]
+        scene = _table(data, "scene")
         _unknown("scene.", scene, ("scenes",))
         if "scenes" not in scene:
             raise GridError("[scene] has no scenes: give scenes = ['table2:a', 'file.toml']")
         values["scene"] = _values("scene.scenes", scene["scenes"], kind=str)
+        for spec in dict.fromkeys(values["scene"]):  # each file read once
+            _scene_spec(base)(spec)
     else:
-        raise GridError(f"{source}: no targets: give [[target]] tables or [scene] scenes = [...]")
+        raise GridError("no targets: give [[target]] tables or [scene] scenes = [...]")
     axes = {k: v for k, v in values.items() if len(v) > 1}
     fixed = {k: v[0] for k, v in values.items() if len(v) == 1}
+    points = math.prod(len(v) for v in axes.values()) * len(seeds)
+    if points > MAX_POINTS:  # before grid.points() would make them
+        raise GridError(
+            f"the grid has {points} points ({' x '.join(str(len(v)) for v in axes.values())} "
+            f"values x {len(seeds)} seeds): expected at most {MAX_POINTS}"
+        )
     return Grid(
         axes=axes,
         fixed=fixed,
@@ -433,8 +559,57 @@ def parse_grid(data: dict[str, Any], *, base: str | Path = ".", source: str = "g
         estimators=tuple(est),
         mode=mode,
         batch=batch,
-        base=str(Path(base).resolve()),
+        base=str(base.resolve()),
     )
+
+
+def _radar_check(key: str) -> Callable[[Any], Any]:
+    if key == "rotor_deg_per_s":
+        return lambda x: _prefixed("radar", lambda: scenemod.rotor_speed(x))
+    return lambda x: _prefixed("radar", lambda: cfgmod.check_field(key, x))
+
+
+def _prefixed(where: str, f: Callable[[], Any]) -> Any:
+    """``f()``, its ConfigError (which names the key but not the table) prefixed by ``where``."""
+    try:
+        return f()
+    except cfgmod.ConfigError as exc:
+        raise GridError(f"{where}: {exc}") from exc
+
+
+def _beam_check(key: str) -> Callable[[Any], float]:
+    return lambda x: scenemod.beam_number("beam", key, x)
+
+
+def _leakage_check(key: str) -> Callable[[Any], float]:
+    return lambda x: scenemod.leakage_number("leakage", key, x)
+
+
+def _site_check(where: str, key: str) -> Callable[[Any], Any]:
+    if key in ("angles", "bright"):
+        return lambda x: check_count(where, key, x)
+    return lambda x: check_number(where, key, x)
+
+
+def _preset_check(name: str) -> str:
+    if name not in SITE_NAMES:
+        raise GridError(f"site.preset has {name!r}, expected one of {', '.join(SITE_NAMES)}")
+    return name
+
+
+def _clutter_values(where: str, table: dict[str, Any]) -> dict[str, list[Any]]:
+    """A grid's [clutter] or [site.clutter] values by key, each checked as a clutter table's."""
+    out: dict[str, list[Any]] = {}
+    for k, v in table.items():
+        if k == "enabled":
+            out[k] = _values(f"{where}.enabled", v, kind=bool)
+        elif k in ("angles", "bright"):
+            out[k] = _values(f"{where}.{k}", v, kind=int, check=_site_check(where, k))
+        else:
+            out[k] = _values(f"{where}.{k}", v, check=_site_check(where, k))
+    if False in out.get("enabled", []) and len(out) > 1:
+        raise GridError(f"{where}.enabled = false takes no other key: give one or the other")
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
 import equinox as eqx
@@ -32,7 +34,13 @@ class ConfigError(ValueError):
     """An invalid configuration value; the message names the field, the value and the bound."""
 
 
+#: The largest value of an integer field (samples, chirps, frames, rx): an array dimension
+#: must fit in int32, and a larger number in a file is a typo, not a radar.
+MAX_INT = 2**31 - 1
+
 # Fields checked against bounds when their values are concrete: (lower, upper, inclusive-lower).
+# Every value must also be finite (rx_spacing_m may be NaN: half a wavelength) and fit the
+# default float type: 1e39 would be stored as inf in float32.
 _BOUNDS: dict[str, tuple[float, float, bool]] = {
     "f0_hz": (1e9, 300e9, True),
     "slope_hz_per_s": (0.0, math.inf, False),
@@ -132,8 +140,11 @@ class RadarConfig(eqx.Module):
             ("frames", self.frames, 1),
             ("rx", self.rx, 1),
         ):
-            if not isinstance(value, int) or isinstance(value, bool) or value < lo:
-                raise ConfigError(f"{name} must be an integer >= {lo}; got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= MAX_INT:
+                raise ConfigError(
+                    f"{name} must be an integer >= {lo} and <= {MAX_INT}; got "
+                    f"{number_text(value) if isinstance(value, int) else repr(value)}"
+                )
         if self.adc_bits not in (12, 14, 16):
             raise ConfigError(f"adc_bits must be 12, 14 or 16; got {self.adc_bits!r}")
         if self.direction not in (1, -1):
@@ -147,6 +158,35 @@ class RadarConfig(eqx.Module):
         _check_values(self)
 
 
+def _bound_text(name: str) -> str:
+    lo, hi, inclusive = _BOUNDS[name]
+    lo_txt = f">= {lo:g}" if inclusive else f"> {lo:g}"
+    return f"{lo_txt} and <= {hi:g}" if math.isfinite(hi) else f"a finite value {lo_txt}"
+
+
+def number_text(value: int | float) -> str:
+    """A number for an error message: ``%g`` for a float, an integer of up to 17 digits as it
+    is, a longer one (which no float holds) by its leading digits and exponent."""
+    if isinstance(value, float):
+        return f"{value:g}"
+    digits = str(abs(value))
+    if len(digits) <= 17:
+        return str(value)
+    return f"{'-' if value < 0 else ''}{digits[0]}.{digits[1:4]}e+{len(digits) - 1} (an integer)"
+
+
+def float_max() -> float:
+    """The largest finite value of the default float type (float32 unless x64 is on)."""
+    return float(jnp.finfo(jnp.result_type(float)).max)
+
+
+def in_dtype(bound: float, leaf: Array) -> float:
+    """A bound rounded to the leaf's float type, to check a stored value against: a value a
+    reader took (0.01 >= 0.01) is stored rounded (float32 0.0099999998) but rounds no lower
+    than the bound does."""
+    return float(np.asarray(bound, dtype=np.asarray(leaf).dtype))
+
+
 def concrete_value(x: Array) -> float | None:
     """``x`` as a Python float, or None while it is traced (its value unknown until run)."""
     if isinstance(x, jax.core.Tracer):  # pyright: ignore[reportAttributeAccessIssue]
@@ -157,13 +197,14 @@ def concrete_value(x: Array) -> float | None:
 def _check_values(cfg: RadarConfig) -> None:
     """Check the bounds of every concrete field; traced fields are left to :func:`checked`."""
     for name, (lo, hi, inclusive) in _BOUNDS.items():
-        v = concrete_value(getattr(cfg, name))
+        leaf = getattr(cfg, name)
+        v = concrete_value(leaf)
         if v is None or (name == "rx_spacing_m" and math.isnan(v)):
             continue
-        ok = (v >= lo if inclusive else v > lo) and v <= hi and not math.isnan(v)
+        lo, hi = in_dtype(lo, leaf), in_dtype(hi, leaf)
+        ok = (v >= lo if inclusive else v > lo) and v <= hi and math.isfinite(v)
         if not ok:
-            lo_txt = f">= {lo:g}" if inclusive else f"> {lo:g}"
-            raise ConfigError(f"{name} = {v:g} is out of range: expected {lo_txt} and <= {hi:g}")
+            raise ConfigError(f"{name} = {v:g} is out of range: expected {_bound_text(name)}")
     adc_start = concrete_value(cfg.adc_start_s)
     ramp_end = concrete_value(cfg.ramp_end_s)
     fs = concrete_value(cfg.sample_rate_hz)
@@ -297,21 +338,102 @@ def to_json(cfg: RadarConfig) -> str:
     return json.dumps(to_dict(cfg), sort_keys=True)
 
 
-def from_dict(values: dict[str, Any], base: RadarConfig | None = None) -> RadarConfig:
-    """Build a configuration from a dictionary of field overrides; unknown keys are errors."""
-    base = RadarConfig() if base is None else base
+def check_field(key: str, value: Any) -> int | float:
+    """One field's value as the configuration stores it, checked on its own: its type, its
+    bounds, finite (``rx_spacing_m`` may be NaN) and within the float type. The checks that
+    tie fields together (the samples inside the ramp, the chirps inside the frame) are the
+    configuration's (:class:`RadarConfig`). A sweep grid checks each of its values with it.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown field, a value of the wrong type or out of range; the message names
+        the field, the value and what was expected.
+
+    Examples
+    --------
+    >>> check_field("frames", 400), check_field("fov_deg", 90)
+    (400, 90.0)
+    """
     known = field_names()
+    if not isinstance(key, str) or key not in known:
+        raise ConfigError(f"unknown radar field {key!r}: expected one of {', '.join(known)}")
+    if key in STATIC_FIELDS:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"radar field {key!r} must be an integer; got {value!r}")
+        allowed = {"adc_bits": (12, 14, 16), "direction": (1, -1)}.get(key)
+        if allowed is not None and value not in allowed:
+            raise ConfigError(
+                f"{key} must be {', '.join(map(str, allowed[:-1]))} or {allowed[-1]}; got {value!r}"
+            )
+        lo = {"samples": 2}.get(key, 1)
+        if allowed is None and not lo <= value <= MAX_INT:
+            raise ConfigError(
+                f"{key} must be an integer >= {lo} and <= {MAX_INT}; got {number_text(value)}"
+            )
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"radar field {key!r} must be a number; got {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond every float
+        raise ConfigError(
+            f"{key} = {number_text(value)} is out of range: expected {_bound_text(key)}"
+        ) from None
+    if key == "rx_spacing_m" and math.isnan(v):
+        return v
+    lo, hi, inclusive = _BOUNDS[key]
+    if not ((v >= lo if inclusive else v > lo) and v <= hi and abs(v) <= float_max()):
+        raise ConfigError(f"{key} = {v:g} is out of range: expected {_bound_text(key)}")
+    return v
+
+
+def from_dict(values: dict[str, Any], base: RadarConfig | None = None) -> RadarConfig:
+    """Build a configuration from a dictionary of field overrides (:func:`check_field`).
+
+    Raises
+    ------
+    ConfigError
+        For a value that is not a table, an unknown field, a value of the wrong type or out of
+        range, or fields that do not fit together.
+    """
+    if not isinstance(values, dict):
+        raise ConfigError(f"the radar's fields must be a table; got {values!r}")
+    base = RadarConfig() if base is None else base
     kwargs = to_dict(base)
     for key, value in values.items():
-        if key not in known:
-            raise ConfigError(f"unknown radar field {key!r}: expected one of {', '.join(known)}")
-        if key in STATIC_FIELDS:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"radar field {key!r} must be an integer; got {value!r}")
-        elif isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"radar field {key!r} must be a number; got {value!r}")
-        kwargs[key] = value
+        kwargs[key] = check_field(key, value)
     return RadarConfig(**kwargs)
+
+
+def load_config(path: str | Path, base: RadarConfig | None = None) -> RadarConfig:
+    """The configuration of a TOML file: its ``[radar]`` table, or the fields at its top
+    level (a file without a ``[radar]`` table), over ``base`` (Table 1 by default).
+
+    Raises
+    ------
+    ConfigError
+        For a missing file, one that is not UTF-8 or not TOML, and every error of
+        :func:`from_dict`; the message begins with the file's name.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    table = data.get("radar", data)
+    if "radar" in data and len(data) > 1:
+        others = ", ".join(f"[{k}]" for k in data if k != "radar")
+        raise ConfigError(f"{path}: a config file holds one [radar] table; got {others} too")
+    try:
+        return from_dict(table, base=base)
+    except ConfigError as exc:
+        where = "[radar]: " if "radar" in data else ""
+        raise ConfigError(f"{path}: {where}{exc}") from exc
 
 
 def replace(cfg: RadarConfig, **changes: Any) -> RadarConfig:

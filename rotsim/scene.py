@@ -32,14 +32,15 @@ from rotsim.site import (
     Site,
     SiteError,
     apply_site,
+    check_number,
     clutter_from_table,
     preset,
     site_from_table,
     site_lines,
 )
 from rotsim.site import replace as site_replace
-from rotsim.targets import KINDS, AbstractTarget
-from rotsim.tomlio import toml_value
+from rotsim.targets import KINDS, SWERLING, AbstractTarget
+from rotsim.tomlio import comment_lines, shortest_float, toml_value
 
 #: The keys of a ``[[target]]`` table, by kind.
 TARGET_KEYS = {
@@ -73,6 +74,22 @@ BEAM_KEYS = tuple(f.name for f in dataclasses.fields(GaussianBeam))
 CLUTTER_KEYS = SITE_CLUTTER_KEYS
 #: The keys of ``[leakage]``.
 LEAKAGE_KEYS = tuple(f.name for f in dataclasses.fields(Leakage))
+#: The bounds of a ``[[target]]`` table's numbers (``velocity_mps``: each component).
+TARGET_LIMITS = {
+    "range_m": (0.0, 1e4),
+    "angle_deg": (-360.0, 360.0),
+    "height_m": (-100.0, 1000.0),
+    "heading_deg": (-360.0, 360.0),
+    "rcs_dbsm": (-80.0, 80.0),
+    "velocity_mps": (-100.0, 100.0),
+    "depth_m": (0.0, 10.0),
+    "sway_m": (0.0, 1.0),
+}
+#: The keys only a person takes.
+PERSON_KEYS = ("depth_m", "sway_m")
+#: The bounds of ``[leakage]``'s numbers (``power_dbm`` may be -inf: none, as the site's
+#: ``leakage_dbm``).
+LEAKAGE_LIMITS = {"power_dbm": (-math.inf, 30.0), "range_m": (0.0, 1e4)}
 # a grid's kind = "map": a target as the map sees it (slant range; rotsim.expected.MapTargets)
 MAP_KIND = "map"
 MAP_TARGET_KEYS = (
@@ -84,6 +101,14 @@ MAP_TARGET_KEYS = (
     "range_extent_m",
     "angle_extent_deg",
 )
+#: The bounds of a ``kind = "map"`` target's numbers.
+MAP_TARGET_LIMITS = {
+    "range_m": (0.0, 1e4),
+    "angle_deg": (-360.0, 360.0),
+    "rcs_dbsm": (-80.0, 80.0),
+    "range_extent_m": (0.0, 100.0),
+    "angle_extent_deg": (0.0, 360.0),
+}
 
 
 class SceneError(ValueError):
@@ -113,16 +138,66 @@ def table2_cases() -> tuple[str, ...]:
 
 
 def _number(
-    where: str, key: str, value: Any, *, lo: float = -math.inf, hi: float = math.inf
+    where: str,
+    key: str,
+    value: Any,
+    *,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    minus_inf: bool = False,
 ) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise SceneError(f"{where}: {key} must be a number; got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and lo <= v <= hi):
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond every float
+        v = math.nan
+    # within the float type too: a leakage of -1e300 dBm would be stored as -inf
+    finite = abs(v) <= cfgmod.float_max() or (minus_inf and v == -math.inf)
+    if not (finite and lo <= v <= hi):
         raise SceneError(
-            f"{where}: {key} = {v:g} is out of range: expected {lo:g} <= {key} <= {hi:g}"
+            f"{where}: {key} = {cfgmod.number_text(value)} is out of range: expected "
+            f"{lo:g} <= {key} <= {hi:g}"
         )
     return v
+
+
+def target_number(where: str, key: str, value: Any, *, limits: dict | None = None) -> float:
+    """One number of a ``[[target]]`` table (:data:`TARGET_LIMITS`, or ``limits``) checked on
+    its own; a sweep grid checks each of its values with it.
+
+    Raises
+    ------
+    SceneError
+        Naming ``where``, the key, the value and the bounds.
+    """
+    lo, hi = (TARGET_LIMITS if limits is None else limits)[key]
+    return _number(where, key, value, lo=lo, hi=hi)
+
+
+def check_swerling(where: str, value: Any) -> int:
+    """A target's Swerling case: 0, 1 or 3, an integer.
+
+    Raises
+    ------
+    SceneError
+        For another value, naming ``where``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value not in SWERLING:
+        raise SceneError(f"{where}: swerling = {value!r}: expected 0, 1 or 3 (an integer)")
+    return value
+
+
+def leakage_number(where: str, key: str, value: Any) -> float:
+    """One number of a ``[leakage]`` table (:data:`LEAKAGE_LIMITS`) checked on its own.
+
+    Raises
+    ------
+    SceneError
+        Naming ``where``, the key, the value and the bounds.
+    """
+    lo, hi = LEAKAGE_LIMITS[key]
+    return _number(where, key, value, lo=lo, hi=hi, minus_inf=key == "power_dbm")
 
 
 def _target(where: str, entry: Any) -> tuple[str | None, AbstractTarget]:
@@ -133,26 +208,25 @@ def _target(where: str, entry: Any) -> tuple[str | None, AbstractTarget]:
         raise SceneError(
             f"{where}: unknown key {unknown[0]!r}: expected one of {', '.join(sorted(TARGET_KEYS))}"
         )
-    kind = entry.get("kind")
+    if "kind" not in entry:
+        raise SceneError(f"{where}: missing key 'kind': expected one of {', '.join(KINDS)}")
+    kind = entry["kind"]
     if kind == MAP_KIND:
         raise SceneError(
             f"{where}: kind = {kind!r} (a target as the map sees it) is a sweep grid's: a "
             f"scene's kinds are {', '.join(KINDS)}"
         )
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:  # a list is not hashable
         raise SceneError(f"{where}: kind = {kind!r}: expected one of {', '.join(KINDS)}")
     for key in ("range_m", "angle_deg"):
         if key not in entry:
             raise SceneError(f"{where}: missing key {key!r}")
     kwargs: dict[str, Any] = {}
-    rng = _number(where, "range_m", entry["range_m"], lo=0.0, hi=1e4)
-    ang = _number(where, "angle_deg", entry["angle_deg"], lo=-360.0, hi=360.0)
-    if "height_m" in entry:
-        kwargs["height_m"] = _number(where, "height_m", entry["height_m"], lo=-100.0, hi=1000.0)
-    if "heading_deg" in entry:
-        kwargs["heading_deg"] = _number(where, "heading_deg", entry["heading_deg"], lo=-360, hi=360)
-    if "rcs_dbsm" in entry:
-        kwargs["rcs_dbsm"] = _number(where, "rcs_dbsm", entry["rcs_dbsm"], lo=-80.0, hi=80.0)
+    rng = target_number(where, "range_m", entry["range_m"])
+    ang = target_number(where, "angle_deg", entry["angle_deg"])
+    for key in ("height_m", "heading_deg", "rcs_dbsm"):
+        if key in entry:
+            kwargs[key] = target_number(where, key, entry[key])
     if "velocity_mps" in entry:
         v = entry["velocity_mps"]
         if isinstance(v, list):
@@ -160,27 +234,28 @@ def _target(where: str, entry: Any) -> tuple[str | None, AbstractTarget]:
                 raise SceneError(
                     f"{where}: velocity_mps must be a number or [vx, vy, vz]; got {v!r}"
                 )
-            kwargs["velocity_mps"] = tuple(
-                _number(where, "velocity_mps", x, lo=-100, hi=100) for x in v
-            )
+            kwargs["velocity_mps"] = tuple(target_number(where, "velocity_mps", x) for x in v)
         else:
-            kwargs["velocity_mps"] = _number(where, "velocity_mps", v, lo=-100.0, hi=100.0)
+            kwargs["velocity_mps"] = target_number(where, "velocity_mps", v)
     if "depth_m" in entry:
         if kind != "person":
             raise SceneError(
                 f"{where}: depth_m is a person's (the depth its body spreads over); a {kind}'s "
                 "body has its own extent"
             )
-        kwargs["depth_m"] = _number(where, "depth_m", entry["depth_m"], lo=0.0, hi=10.0)
+        kwargs["depth_m"] = target_number(where, "depth_m", entry["depth_m"])
     if "sway_m" in entry:
         if kind != "person":
             raise SceneError(f"{where}: sway_m is a person's (a standing body's sway)")
-        kwargs["sway_m"] = _number(where, "sway_m", entry["sway_m"], lo=0.0, hi=1.0)
+        kwargs["sway_m"] = target_number(where, "sway_m", entry["sway_m"])
     if "swerling" in entry:
-        s = entry["swerling"]
-        if s not in (0, 1, 3) or isinstance(s, bool):
-            raise SceneError(f"{where}: swerling = {s!r}: expected 0, 1 or 3")
-        kwargs["swerling"] = s
+        # an integer: 1.0 would be taken for 1 and written back as 1.0
+        kwargs["swerling"] = check_swerling(where, entry["swerling"])
+    for key in ("measurable_range_m", "measurable_angle_deg"):
+        # outputs, read back and not used (NaN where the radar sees nothing): a number still
+        value = entry.get(key, 0.0)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SceneError(f"{where}: {key} must be a number; got {value!r}")
     name = entry.get("name")
     if name is not None and not isinstance(name, str):
         raise SceneError(f"{where}: name must be a string; got {name!r}")
@@ -190,23 +265,62 @@ def _target(where: str, entry: Any) -> tuple[str | None, AbstractTarget]:
         raise SceneError(f"{where}: {exc}") from exc
 
 
+def beam_number(where: str, key: str, value: Any) -> float:
+    """One number of a ``[beam]`` table checked on its own: the site's bounds of its beam
+    (a scene's ``[beam]`` becomes its site's beam, :func:`parse_scene`).
+
+    Raises
+    ------
+    SceneError
+        Naming ``where``, the key, the value and the bounds.
+    """
+    try:
+        return check_number(where, key, value)
+    except SiteError as exc:
+        raise SceneError(str(exc)) from exc
+
+
 def _module_overrides(where: str, table: Any, cls: type, base: Any) -> Any:
     if not isinstance(table, dict):
         raise SceneError(f"[{where}] must be a table; got {table!r}")
     names = {f.name for f in dataclasses.fields(cls)}
     kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
+    check = beam_number if cls is GaussianBeam else leakage_number
     for key, value in table.items():
         if key not in names:
             raise SceneError(
                 f"[{where}]: unknown key {key!r}: expected one of {', '.join(sorted(names))}"
             )
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise SceneError(f"[{where}]: {key} must be a number; got {value!r}")
-        kwargs[key] = value
+        # each value checked here: Leakage checks none (NaN would be simulated), and an
+        # integer beyond every float would overflow in the array's converter
+        kwargs[key] = check(f"[{where}]", key, value)
     try:
         return cls(**kwargs)
     except (ConfigError, TypeError) as exc:
         raise SceneError(f"[{where}]: {exc}") from exc
+
+
+def rotor_speed(value: Any) -> float:
+    """``rotor_deg_per_s`` checked on its own: a number > 0 (deg/s) that float32 holds (the
+    frame period it gives is checked with ``fov_deg`` and ``frames``, :func:`radar_config`).
+
+    Raises
+    ------
+    ConfigError
+        For another value.
+    """
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    try:
+        speed = float(value) if ok else math.nan
+    except OverflowError:  # an integer beyond every float
+        speed = math.inf
+    if not 0 < speed <= cfgmod.float_max():
+        text = cfgmod.number_text(value) if ok else repr(value)
+        raise ConfigError(
+            f"rotor_deg_per_s = {text}: expected a finite number > 0 (deg/s) and <= "
+            f"{cfgmod.float_max():g}"
+        )
+    return speed
 
 
 def radar_config(table: dict[str, Any], base: cfgmod.RadarConfig | None = None):
@@ -228,8 +342,9 @@ def radar_config(table: dict[str, Any], base: cfgmod.RadarConfig | None = None):
     Raises
     ------
     ConfigError
-        For an unknown key, a value of the wrong type or out of range, or ``rotor_deg_per_s``
-        given with ``frame_period_s``.
+        For a table that is not one, an unknown key, a value of the wrong type or out of
+        range, ``rotor_deg_per_s`` given with ``frame_period_s``, or a speed that gives a
+        frame period out of range.
 
     Examples
     --------
@@ -237,6 +352,8 @@ def radar_config(table: dict[str, Any], base: cfgmod.RadarConfig | None = None):
     >>> round(float(cfg.frame_period_s), 6)
     0.05
     """
+    if not isinstance(table, dict):
+        raise ConfigError(f"the radar's fields must be a table; got {table!r}")
     over = dict(table)
     speed = over.pop("rotor_deg_per_s", None)
     if speed is not None and "frame_period_s" in over:
@@ -251,9 +368,15 @@ def radar_config(table: dict[str, Any], base: cfgmod.RadarConfig | None = None):
             )
     cfg = cfgmod.from_dict(over, base=base)
     if speed is not None:
-        if isinstance(speed, bool) or not isinstance(speed, int | float) or not speed > 0:
-            raise ConfigError(f"rotor_deg_per_s = {speed!r}: expected a number > 0 (deg/s)")
-        cfg = cfgmod.replace(cfg, frame_period_s=float(cfg.fov_deg) / cfg.frames / speed)
+        speed = rotor_speed(speed)
+        period = float(cfg.fov_deg) / cfg.frames / speed
+        try:
+            cfg = cfgmod.replace(cfg, frame_period_s=period)
+        except ConfigError as exc:  # the error is the speed's, which the file gave
+            raise ConfigError(
+                f"rotor_deg_per_s = {speed:g} gives frame_period_s = fov_deg / frames / "
+                f"rotor_deg_per_s = {period:g} s: {exc}"
+            ) from exc
     return cfg
 
 
@@ -298,6 +421,8 @@ def radar_from_tables(tables: dict[str, Any], radar: Radar | None = None) -> Rad
             radar = apply_site(site_from_table(tables["site"]), radar)
         except SiteError as exc:
             raise SceneError(str(exc)) from exc
+        except ConfigError as exc:
+            raise SceneError(f"[site]: {exc}") from exc
     cfg = radar.config
     if "radar" in tables:
         if not isinstance(tables["radar"], dict):
@@ -328,8 +453,8 @@ def radar_from_tables(tables: dict[str, Any], radar: Radar | None = None) -> Rad
 
 
 def _site_as_used(site: Site, radar: Radar, data: dict[str, Any]) -> Site:
-    """The site with the scene's own ``[clutter]`` and ``[beam]`` in it, so that scene.toml
-    records what was simulated."""
+    """The site with the scene's own ``[clutter]``, ``[beam]`` and ``[leakage] power_dbm`` in
+    it, so that scene.toml records what was simulated."""
     prov, changes = dict(site.provenance), {}
     if "clutter" in data:
         changes["clutter"] = radar.clutter
@@ -338,6 +463,9 @@ def _site_as_used(site: Site, radar: Radar, data: dict[str, Any]) -> Site:
         changes["hpbw_az_deg"] = radar.beam.hpbw_az_deg
         changes["hpbw_el_deg"] = radar.beam.hpbw_el_deg
         prov["hpbw_az_deg"] = prov["hpbw_el_deg"] = "the scene's [beam] table"
+    if "power_dbm" in data.get("leakage", {}):
+        changes["leakage_dbm"] = radar.leakage.power_dbm
+        prov["leakage_dbm"] = "the scene's [leakage] table"
     if not changes:
         return site
     return site_replace(site, provenance=tuple(sorted(prov.items())), **changes)
@@ -350,7 +478,15 @@ def parse_scene(
 
     The site is the document's ``[site]`` table (over ``site``, else the default site), else
     ``site``; with neither, ``radar`` as given (the default radar stands for the default
-    site)."""
+    site).
+
+    Raises
+    ------
+    SceneError
+        For an unknown table or key, a value of the wrong type or out of range, no target or
+        two targets of one name; the message begins with ``source`` and names the table and
+        the key.
+    """
     for table in data:
         if table in TABLES:
             continue
@@ -373,7 +509,7 @@ def parse_scene(
         radar = radar_from_tables({k: v for k, v in data.items() if k != "site"}, radar)
         if site is not None:
             site = _site_as_used(site, radar, data)
-    except (SceneError, SiteError) as exc:
+    except (SceneError, SiteError, ConfigError) as exc:
         raise SceneError(f"{source}: {exc}") from exc
     entries = data.get("target", [])
     if not isinstance(entries, list) or not entries:
@@ -386,15 +522,29 @@ def parse_scene(
     for i, entry in enumerate(entries):
         if person and isinstance(entry, dict) and entry.get("kind") == "person":
             entry = {**person, **entry}
-        name, target = _target(f"{source}: target {i + 1}", entry)
-        names.append(name or f"{target.kind}-{i + 1}")
+        where = f"{source}: target {i + 1}"
+        name, target = _target(where, entry)
+        name = name or f"{target.kind}-{i + 1}"
+        if name in names:  # the outputs (truth, detections) are matched by name
+            raise SceneError(
+                f"{where}: name = {name!r} is target {names.index(name) + 1}'s too: expected "
+                "a name of its own"
+            )
+        names.append(name)
         targets.append(target)
     return Scene(targets=tuple(targets), names=tuple(names), radar=radar, source=source, site=site)
 
 
 def load_scene(spec: str, *, radar: Radar | None = None, site: Site | None = None) -> Scene:
     """``table2:<case>`` or a path to a scene TOML file; ``site``: the site unless the file
-    names its own (:func:`parse_scene`)."""
+    names its own (:func:`parse_scene`).
+
+    Raises
+    ------
+    SceneError
+        For an unknown case, a missing file, one that is not UTF-8 or not TOML, and every
+        error of :func:`parse_scene`; the message begins with the file's name.
+    """
     if spec.startswith("table2:"):
         case = spec.split(":", 1)[1]
         cases = table2()
@@ -405,15 +555,22 @@ def load_scene(spec: str, *, radar: Radar | None = None, site: Site | None = Non
     if not path.is_file():
         raise SceneError(f"scene file {spec!r} does not exist (or use table2:<case>)")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{spec}: not a UTF-8 text file: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{spec}: not valid TOML: {exc}") from exc
     return parse_scene(data, source=spec, radar=radar, site=site)
 
 
 def truth_toml(scene: Scene, measurable_range: np.ndarray, measurable_angle: np.ndarray) -> str:
-    """The scene as TOML with the truth and the measurable values of every target."""
-    lines = [f"# truth for {scene.source}, written by rotsim", ""]
+    """The scene as TOML with the truth and the measurable values of every target.
+
+    A scene with a site reads back (:func:`parse_scene`) to the same targets, names, radar
+    and site. One without (a caller's radar) keeps its configuration and leakage's range;
+    its beam, noise, clutter and range law were the caller's, and read back as the default
+    site's."""
+    lines = [*comment_lines(f"truth for {scene.source}, written by rotsim"), ""]
     if scene.site is not None:
         # the site first: the [radar] below then holds the configuration it was simulated with
         # (the site's start offset included), which wins over the site's values on reading
@@ -421,6 +578,9 @@ def truth_toml(scene: Scene, measurable_range: np.ndarray, measurable_angle: np.
     lines.append("[radar]")
     for key, value in cfgmod.to_dict(scene.radar.config).items():
         lines.append(f"{key} = {toml_value(value)}")
+    # the leakage's range, which no site holds (its power is the site's leakage_dbm)
+    leak_range = shortest_float(scene.radar.leakage.range_m)
+    lines += ["", "[leakage]", f"range_m = {toml_value(leak_range)}"]
     for name, t, mr, ma in zip(
         scene.names, scene.targets, measurable_range, measurable_angle, strict=True
     ):
@@ -433,9 +593,9 @@ def truth_toml(scene: Scene, measurable_range: np.ndarray, measurable_angle: np.
             lines.append(f"rcs_dbsm = {toml_value(float(t.rcs_dbsm))}")
         lines.append(f"velocity_mps = {toml_value(list(t.velocity_mps))}")
         lines.append(f"swerling = {t.swerling}")
-        if t.depth_m > 0:
+        if t.kind == "person":
+            # even 0: a person without depth or sway on a site that gives them one
             lines.append(f"depth_m = {toml_value(float(t.depth_m))}")
-        if t.sway_m > 0:
             lines.append(f"sway_m = {toml_value(float(t.sway_m))}")
         lines.append(f"measurable_range_m = {toml_value(float(mr))}")
         lines.append(f"measurable_angle_deg = {toml_value(float(ma))}")

@@ -37,7 +37,7 @@ from rotsim.config import ConfigError, as_scalar, concrete_value
 from rotsim.echoes import RangeLaw
 from rotsim.presets import DEFAULT_SITE, SITE_NAMES, site_document
 from rotsim.signal import Clutter, Leakage, Radar, ThermalNoise, no_clutter
-from rotsim.tomlio import toml_value
+from rotsim.tomlio import comment_lines, shortest_float, toml_value
 
 #: The numeric keys of a ``[site]`` table (besides ``name``, ``description``, ``preset`` and
 #: the ``clutter`` and ``provenance`` sub-tables).
@@ -66,6 +66,20 @@ _LIMITS = {
     "person_sway_m": (0.0, 1.0),
     "leakage_dbm": (-math.inf, 30.0),
 }
+# the clutter's numbers: generous physical bounds, so that a typo (a negative extent, a
+# reflectivity of 1e39 that float32 stores as inf) is an error, not a silent clutter
+_CLUTTER_LIMITS = {
+    "sigma0_db": (-math.inf, 30.0),
+    "dynamic_sigma0_db": (-math.inf, 30.0),
+    "max_range_m": (0.01, 1e4),
+    "bright_rcs_dbsm": (-80.0, 80.0),
+    "bright_spread_db": (0.0, 60.0),
+    "bright_min_m": (0.0, 1e4),
+    "bright_max_m": (0.0, 1e4),
+}
+# the clutter's counts: 8 azimuths at least (rotsim.signal.Clutter); at most 0.01 deg steps
+# and 10000 bright returns, which keep the drawn scatterers within memory
+_CLUTTER_COUNTS = {"angles": (8, 36000), "bright": (0, 10000)}
 _MAY_BE_MINUS_INF = ("leakage_dbm", "sigma0_db", "dynamic_sigma0_db")
 
 
@@ -121,8 +135,9 @@ class Site(eqx.Module):
 
     def __check_init__(self) -> None:
         for key in SITE_KEYS:
-            v = concrete_value(getattr(self, key))
-            lo, hi = _LIMITS[key]
+            leaf = getattr(self, key)
+            v = concrete_value(leaf)
+            lo, hi = (cfgmod.in_dtype(b, leaf) for b in _LIMITS[key])
             finite = math.isfinite(v) if v is not None else True
             if key in _MAY_BE_MINUS_INF and v == -math.inf:
                 finite = True
@@ -147,6 +162,11 @@ def apply_site(site: Site, radar: Radar | None = None) -> Radar:
     """``radar`` (the default radar when None) with the site's noise, beam, clutter, range law
     and start offset; its configuration, leakage and chirp blocks are kept.
 
+    Raises
+    ------
+    ConfigError
+        For a start offset that moves the radar's ``start_deg`` out of range.
+
     Examples
     --------
     >>> r = apply_site(preset("receiver"))
@@ -155,8 +175,12 @@ def apply_site(site: Site, radar: Radar | None = None) -> Radar:
     """
     radar = Radar() if radar is None else radar
     cfg = radar.config
-    if concrete_value(site.start_offset_deg) != 0.0:
-        cfg = cfgmod.replace(cfg, start_deg=float(cfg.start_deg) + float(site.start_offset_deg))
+    offset = concrete_value(site.start_offset_deg)
+    if offset != 0.0:
+        try:
+            cfg = cfgmod.replace(cfg, start_deg=float(cfg.start_deg) + float(site.start_offset_deg))
+        except ConfigError as exc:  # the offset's error: the radar's start was in range
+            raise ConfigError(f"site start_offset_deg = {offset:g} moves the start: {exc}") from exc
     return Radar(
         config=cfg,
         beam=GaussianBeam(hpbw_az_deg=site.hpbw_az_deg, hpbw_el_deg=site.hpbw_el_deg),
@@ -168,18 +192,51 @@ def apply_site(site: Site, radar: Radar | None = None) -> Radar:
     )
 
 
-def _number(where: str, key: str, value: Any) -> float:
+def check_number(where: str, key: str, value: Any) -> float:
+    """A numeric key of a ``[site]`` or clutter table (or a scene's ``[beam]``, which has the
+    site's beam keys) checked on its own: a number, finite (``leakage_dbm``, ``sigma0_db``
+    and ``dynamic_sigma0_db`` may be -inf: none) and within the key's bounds. A sweep grid
+    checks each of its values with it.
+
+    Raises
+    ------
+    SiteError
+        Naming ``where``, the key, the value and the bounds.
+    """
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise SiteError(f"{where}: {key} must be a number; got {value!r}")
-    lo, hi = _LIMITS.get(key, (-math.inf, math.inf))
-    v = float(value)
-    if not (math.isfinite(v) or (key in _MAY_BE_MINUS_INF and v == -math.inf)) or not (
-        lo <= v <= hi
-    ):
+    lo, hi = _LIMITS.get(key) or _CLUTTER_LIMITS.get(key) or (-math.inf, math.inf)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond every float
+        v = math.nan
+    # within the float type too: float32 stores 1e39 as inf and -1e300 as -inf
+    representable = abs(v) <= cfgmod.float_max() or (key in _MAY_BE_MINUS_INF and v == -math.inf)
+    if not (representable and lo <= v <= hi):
         raise SiteError(
-            f"{where}: {key} = {v:g} is out of range: expected {lo:g} <= {key} <= {hi:g}"
+            f"{where}: {key} = {cfgmod.number_text(value)} is out of range: expected "
+            f"{lo:g} <= {key} <= {hi:g}"
         )
     return v
+
+
+def check_count(where: str, key: str, value: Any) -> int:
+    """A clutter count (``angles``, ``bright``): an integer within its bounds.
+
+    Raises
+    ------
+    SiteError
+        Naming ``where``, the key, the value and the bounds.
+    """
+    lo, hi = _CLUTTER_COUNTS[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SiteError(f"{where}: {key} must be an integer; got {value!r}")
+    if not lo <= value <= hi:
+        raise SiteError(
+            f"{where}: {key} = {cfgmod.number_text(value)} is out of range: expected "
+            f"{lo} <= {key} <= {hi}"
+        )
+    return value
 
 
 def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
@@ -187,6 +244,12 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
     ``base``: ``enabled = false`` is none (and takes no other key), ``enabled = true`` over
     ``base`` or, where ``base`` has none, over the default clutter; the other keys are
     :class:`rotsim.signal.Clutter`'s. ``where`` names the table in the errors.
+
+    Raises
+    ------
+    SiteError
+        For a value that is not a table, an unknown key, a value of the wrong type or out of
+        range, ``enabled = false`` with other keys, or ``bright_min_m > bright_max_m``.
 
     Examples
     --------
@@ -214,12 +277,16 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
         base = Clutter()  # switching on the clutter of a radar without any: the default's
     kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(Clutter)}
     for key, value in fields.items():
-        if key in ("angles", "bright"):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise SiteError(f"{where}: {key} must be an integer; got {value!r}")
-            kwargs[key] = value
+        if key in _CLUTTER_COUNTS:
+            kwargs[key] = check_count(where, key, value)
         else:
-            kwargs[key] = _number(where, key, value)
+            kwargs[key] = check_number(where, key, value)
+    lo, hi = float(kwargs["bright_min_m"]), float(kwargs["bright_max_m"])
+    if lo > hi:
+        raise SiteError(
+            f"{where}: bright_min_m = {lo:g} is beyond bright_max_m = {hi:g}: expected "
+            "bright_min_m <= bright_max_m"
+        )
     try:
         return Clutter(**kwargs)
     except ConfigError as exc:
@@ -228,7 +295,8 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
 
 def site_from_table(table: Any, *, where: str = "[site]", base: Site | None = None) -> Site:
     """A :class:`Site` from a ``[site]`` table: ``preset`` (or ``base``, else the default
-    site) overridden by the table's keys.
+    site) overridden by the table's keys. A provenance of ``""`` is none (the key's
+    provenance is not taken from the base).
 
     Raises
     ------
@@ -251,6 +319,11 @@ def site_from_table(table: Any, *, where: str = "[site]", base: Site | None = No
         if key in table and not isinstance(table[key], str):
             raise SiteError(f"{where}: {key} must be a string; got {table[key]!r}")
     if "preset" in table:
+        if table["preset"] not in SITE_NAMES:  # the key named: a preset is not a site file
+            raise SiteError(
+                f"{where}: preset: unknown site {table['preset']!r}: expected one of "
+                f"{', '.join(SITE_NAMES)}"
+            )
         base = preset(table["preset"], where=where)
     elif base is None:
         base = preset(DEFAULT_SITE)
@@ -262,7 +335,7 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
     values: dict[str, Any] = {}
     for key in SITE_KEYS:
         if key in table:
-            values[key] = _number(where, key, table[key])
+            values[key] = check_number(where, key, table[key])
         elif base is not None:
             values[key] = getattr(base, key)
         else:
@@ -270,8 +343,11 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
     prov = dict(base.provenance) if base is not None else {}
     if "provenance" in table:
         given = table["provenance"]
-        if not isinstance(given, dict) or not all(isinstance(v, str) for v in given.values()):
+        if not isinstance(given, dict):
             raise SiteError(f"{where}.provenance must be a table of strings; got {given!r}")
+        for key, text in given.items():
+            if not isinstance(text, str):
+                raise SiteError(f"{where}.provenance: {key} must be a string; got {text!r}")
         unknown = sorted(set(given) - {*SITE_KEYS, "clutter"})
         if unknown:
             raise SiteError(
@@ -283,6 +359,9 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
     for key in overridden:
         if base is not None:
             prov[key] = "given in the site table"
+    # "" is no provenance: what site_toml writes for a value without one, so that reading
+    # its file back does not take the base's for it
+    prov = {k: v for k, v in prov.items() if v}
     base_clutter = base.clutter if base is not None else Clutter()
     clutter = base_clutter
     if "clutter" in table:
@@ -302,14 +381,28 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
 
 
 def preset(name: str, *, where: str = "site") -> Site:
-    """The named site (:data:`rotsim.presets.SITE_NAMES`)."""
+    """The named site (:data:`rotsim.presets.SITE_NAMES`).
+
+    Raises
+    ------
+    SiteError
+        For another name, naming ``where``.
+    """
     if name not in SITE_NAMES:
         raise SiteError(f"{where}: unknown site {name!r}: expected one of {', '.join(SITE_NAMES)}")
     return _build(site_document(name)["site"], f"site {name!r}", None)
 
 
 def load_site(spec: str) -> Site:
-    """A named site or a site TOML file (a ``[site]`` table, as :func:`site_toml` writes)."""
+    """A named site or a site TOML file (a ``[site]`` table, as :func:`site_toml` writes).
+
+    Raises
+    ------
+    SiteError
+        For a name that is neither a site nor a file, a file that is not UTF-8 or not TOML,
+        holds other tables than ``[site]``, or a bad ``[site]`` (:func:`site_from_table`); the
+        message begins with the file's name.
+    """
     if spec in SITE_NAMES:
         return preset(spec)
     path = Path(spec)
@@ -318,7 +411,9 @@ def load_site(spec: str) -> Site:
             f"site {spec!r} is neither a named site ({', '.join(SITE_NAMES)}) nor a file"
         )
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SiteError(f"{spec}: not a UTF-8 text file: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise SiteError(f"{spec}: not valid TOML: {exc}") from exc
     unknown = sorted(set(doc) - {"site"})
@@ -332,33 +427,35 @@ def load_site(spec: str) -> Site:
 
 def site_dict(site: Site) -> dict[str, Any]:
     """The site as a ``[site]`` table (plain Python values): what :func:`site_from_table`
-    reads back to the same site."""
-    out: dict[str, Any] = {"name": site.name}
-    if site.description:
-        out["description"] = site.description
+    reads back to the same site, every leaf, the description and the provenance included
+    (a key without provenance as ``""``, so that the reader's base gives it none)."""
+    # the description even when empty, or the reader would take the default site's
+    out: dict[str, Any] = {"name": site.name, "description": site.description}
     for key in SITE_KEYS:
-        out[key] = _short(getattr(site, key))
+        out[key] = shortest_float(getattr(site, key))
     c = site.clutter
-    if (
-        int(c.bright) == 0
-        and not math.isfinite(float(c.sigma0_db))
-        and not math.isfinite(float(c.dynamic_sigma0_db))
-    ):
+    if _is_no_clutter(c):
         out["clutter"] = {"enabled": False}
     else:
+        # every field: a clutter without returns but another grid (angles) is not none
         out["clutter"] = {"enabled": True} | {
-            f.name: (int(v) if f.name in ("angles", "bright") else _short(v))
+            f.name: (int(v) if f.name in _CLUTTER_COUNTS else shortest_float(v))
             for f in dataclasses.fields(Clutter)
             for v in [getattr(c, f.name)]
         }
-    if site.provenance:
-        out["provenance"] = dict(site.provenance)
+    given = dict(site.provenance)
+    out["provenance"] = {k: given.get(k, "") for k in (*SITE_KEYS, "clutter")}
     return out
 
 
-def _short(x: Any) -> float:
-    """A float32 leaf as the shortest decimal that reads back to it (44.33, not 44.33000183)."""
-    return float(str(np.float32(x)))
+def _is_no_clutter(c: Clutter) -> bool:
+    """Whether ``c`` is :func:`rotsim.signal.no_clutter` in every field (what
+    ``enabled = false`` reads back to)."""
+    off = no_clutter()
+    return all(
+        np.array_equal(np.asarray(getattr(c, f.name)), np.asarray(getattr(off, f.name)))
+        for f in dataclasses.fields(Clutter)
+    )
 
 
 def site_lines(site: Site) -> list[str]:
@@ -377,5 +474,5 @@ def site_lines(site: Site) -> list[str]:
 def site_toml(site: Site, *, header: str = "") -> str:
     """The site as a TOML document with one ``[site]`` table (round-trips through
     :func:`load_site`)."""
-    lines = [f"# {line}" for line in header.splitlines()] + site_lines(site)
+    lines = comment_lines(header) + site_lines(site)
     return "\n".join(lines) + "\n"

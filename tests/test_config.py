@@ -61,3 +61,35 @@ def test_from_dict_rejects_unknown_and_wrong_types():
     assert cfg.frames == 400 and float(c.angle_bin(cfg)) == pytest.approx(0.225)
     assert c.to_dict(cfg)["frames"] == 400
     assert math.isnan(c.to_dict(RadarConfig())["rx_spacing_m"])
+
+
+def test_a_value_no_float32_holds_is_refused_not_stored_as_inf(tmp_path):
+    # slope_hz_per_s has no upper bound: inf, and 1e39 (inf in float32), were accepted
+    for value in (math.inf, 1e39, 10**400):
+        with pytest.raises(ConfigError, match="slope_hz_per_s = .* expected a finite value > 0"):
+            c.from_dict({"slope_hz_per_s": value})
+    # an integer field's count must fit an array dimension (10**30 frames were accepted)
+    with pytest.raises(ConfigError, match="frames must be an integer >= 1 and <= 2147483647"):
+        c.from_dict({"frames": 10**30})
+    # not a table: an AttributeError
+    with pytest.raises(ConfigError, match="must be a table"):
+        c.from_dict([1, 2])  # type: ignore[arg-type]
+
+
+def test_load_config_reads_a_radar_table_or_plain_fields_and_names_the_file(tmp_path):
+    path = tmp_path / "radar.toml"
+    path.write_text("[radar]\nframes = 400\n")
+    assert c.load_config(path).frames == 400
+    path.write_text("frames = 200\nfov_deg = 90.0\n")
+    assert c.load_config(path).frames == 200
+    for text, message in (
+        ("[radar]\nframes = 0\n", r"radar.toml: \[radar\]: frames must be an integer >= 1"),
+        ("frames = 4\x00", "radar.toml: not valid TOML"),
+        ("[radar]\n[beam]\n", r"radar.toml: a config file holds one \[radar\] table"),
+    ):
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            c.load_config(path)
+    path.write_bytes(b"\xff")
+    with pytest.raises(ConfigError, match="radar.toml: not a UTF-8 text file"):
+        c.load_config(path)

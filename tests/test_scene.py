@@ -151,3 +151,12 @@ def test_the_rotor_speed_and_clutter_switch_of_a_scene(tmp_path):
     assert float(scene.radar.clutter.sigma0_db) == -np.inf
     scene = _scene("[clutter]\nenabled = true\nsigma0_db = -30.0\n" + point, tmp_path)
     assert float(scene.radar.clutter.sigma0_db) == -30.0 and int(scene.radar.clutter.bright) == 24
+
+
+def test_the_truth_of_a_scene_whose_source_has_a_newline_is_toml(tmp_path):
+    # the source went into the first comment as it was: its second line was read as TOML
+    scene = parse_scene(
+        {"target": [{"kind": "point", "range_m": 5, "angle_deg": 0}]}, source="a\nb = [\x00"
+    )
+    text = truth_toml(scene, np.zeros(1), np.zeros(1))
+    assert tomllib.loads(text)["target"][0]["range_m"] == 5.0

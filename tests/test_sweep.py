@@ -222,9 +222,11 @@ def test_exact_runs_the_if_simulator(tmp_path):
 
 
 def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
-    # 0.5 m of arm is fine, -1 m is refused by RadarConfig: that point fails, the other runs
+    # 256 samples fit in the 60 us ramp, 1024 do not: each value is fine on its own (the
+    # parser checks those), the point's configuration is refused by RadarConfig: that point
+    # fails, the other runs
     text = (
-        TINY.replace("chirps = 8", "chirps = 8\narm_m = [0.1, -1.0]")
+        TINY.replace("chirps = 8", "chirps = 8\nsamples = [256, 1024]")
         .replace("rcs_dbsm = [0.0, 10.0]", "rcs_dbsm = 10.0")
         .replace("seeds = 6", "seeds = 2")
     )
@@ -232,10 +234,10 @@ def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     info = sweep.run(grid, tmp_path / "out", progress=False)
     assert info["points"] == 4 and info["failed"] == 2 and info["missing"] == 0
     table = _table(tmp_path / "out")
-    bad = table[table["config.arm_m"] == -1.0]
+    bad = table[table["config.samples"] == 1024]
     assert list(bad["status"]) == ["error", "error"]
-    assert bad["error"].str.contains("arm_m").all()
-    assert (table[table["config.arm_m"] == 0.1]["status"] == "ok").all()
+    assert bad["error"].str.contains("sampling ends").all()
+    assert (table[table["config.samples"] == 256]["status"] == "ok").all()
     again = sweep.run(grid, tmp_path / "out", progress=False)
     assert again["computed"] == 0  # recorded failures are not retried
 
@@ -585,3 +587,52 @@ def test_a_grid_site_table_is_an_axis_and_builds_each_points_radar():
     assert on_site.fixed["site.range_exponent"] == 4.0
     with pytest.raises(sweep.GridError, match="unknown key 'site.floor'"):
         sweep.parse_grid({"site": {"floor": 1.0}, "target": [MAP_T]})
+
+
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        # each was read, and failed (or ran) at every point of the sweep: a value out of its
+        # key's range is the file's error, before anything runs
+        ({"radar": {"arm_m": [0.1, -1.0]}, "target": [MAP_T]}, r"radar: arm_m = -1 is out"),
+        ({"target": [{**MAP_T, "range_m": -1.0}]}, r"target\[0\]: range_m = -1 is out"),
+        ({"target": [{**MAP_T, "rcs_dbsm": float("nan")}]}, "rcs_dbsm = nan is out"),
+        ({"leakage": {"power_dbm": 40.0}, "target": [MAP_T]}, "leakage: power_dbm = 40"),
+        ({"site": {"preset": "moon"}, "target": [MAP_T]}, "site.preset has 'moon'"),
+        ({"scene": {"scenes": "nofile.toml"}}, "scene.scenes has 'nofile.toml'"),
+        # another exception: TypeError, ValueError, OverflowError, MemoryError
+        ({"sweep": 5, "target": [MAP_T]}, r"\[sweep\] must be a table"),
+        ({"radar": {"fov_deg": {"start": 1, "stop": 5, "step": float("nan")}}}, "finite"),
+        ({"radar": {"fov_deg": 10**400}, "target": [MAP_T]}, r"fov_deg = 1.000e\+400"),
+        ({"radar": {"fov_deg": {"start": 1, "stop": 5, "num": 10**20}}}, "num is 1.000e"),
+        # a grid too big to make (a hang): a tiny step, a huge count of seeds or points
+        ({"radar": {"fov_deg": {"start": 1, "stop": 5, "step": 1e-9}}}, "steps from start"),
+        ({"sweep": {"seeds": 10**18}, "target": [MAP_T]}, r"sweep.seeds is 1.000e\+18"),
+        (
+            {
+                "radar": {"fov_deg": {"start": 1, "stop": 360, "num": 9000}},
+                "beam": {"hpbw_az_deg": {"start": 1.0, "stop": 100.0, "num": 200}},
+                "target": [MAP_T],
+            },
+            "the grid has 1800000 points",
+        ),
+        ({"sweep": {"seeds": [2**32]}, "target": [MAP_T]}, "sweep.seeds has 4294967296"),
+        ({"target": [{**MAP_T, "name": "a"}, {**MAP_T, "name": "a"}]}, "target\\[0\\]'s too"),
+    ],
+)
+def test_a_value_out_of_its_keys_range_is_an_error_before_the_sweep_runs(grid, message):
+    with pytest.raises(sweep.GridError, match=message):
+        sweep.parse_grid(grid, source="g.toml")
+
+
+def test_an_integer_key_takes_a_range_of_integers():
+    # frames = {start, stop, num} of whole values are the integers a RadarConfig takes (they
+    # were floats, refused at every point)
+    g = sweep.parse_grid(
+        {"radar": {"frames": {"start": 100, "stop": 400, "num": 4}}, "target": [MAP_T]}
+    )
+    assert g.axes["config.frames"] == [100, 200, 300, 400]
+    with pytest.raises(sweep.GridError, match="has 133.33"):
+        sweep.parse_grid(
+            {"radar": {"frames": {"start": 100, "stop": 200, "num": 4}}, "target": [MAP_T]}
+        )

@@ -31,7 +31,6 @@ import argparse
 import json
 import os
 import sys
-import tomllib
 from pathlib import Path
 
 from estimators import registry
@@ -466,13 +465,7 @@ def _process(args: argparse.Namespace) -> int:
 
     cfg = cfgmod.RadarConfig()
     if args.config:
-        if not args.config.is_file():
-            raise ConfigError(f"config file {str(args.config)!r} does not exist")
-        try:
-            data = tomllib.loads(args.config.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{args.config}: not valid TOML: {exc}") from exc
-        cfg = cfgmod.from_dict(data.get("radar", data), base=cfg)
+        cfg = cfgmod.load_config(args.config, base=cfg)
     paths = [str(p) for p in args.capture]
     if args.setup is not None:
         return _process_setup(args, cfg, paths)

@@ -89,7 +89,20 @@ def detect_file(
     dict of str to Path
         ``detections`` (the CSV), ``png`` and, with ``corner``, ``corner``.
 
-    A map without targets yields an empty table, not an error.
+    Raises
+    ------
+    FileNotFoundError
+        ``source`` (or ``background``) does not exist.
+    rotsim.dataset.MapFileError
+        A map.nc that is not readable NetCDF or not a valid map, cells that are not finite
+        numbers included (:func:`rotsim.dataset.load_map`: the file and the field).
+    rotsim.io.figure.FigureError
+        An image that is not a readable figure (:func:`rotsim.io.figure.read_figure`).
+    ValueError
+        Options that do not fit the method or the input.
+
+    Nothing is written for an input refused. A map without targets yields an empty table, not
+    an error.
     """
     from rotsim.dataset import load_map
     from rotsim.render import render_figure

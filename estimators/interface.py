@@ -121,6 +121,17 @@ def detect(
         then the method's own columns; a map without targets gives an empty table of the same
         columns.
 
+    Raises
+    ------
+    rotsim.dataset.NonFiniteMapError
+        The map (or ``background``) has cells that are not finite numbers: NaN, ``+inf``, or
+        ``-inf`` in a linear map (``-inf`` in a dB map is zero, NaN in a ``figure`` map a
+        missing pixel: :mod:`rotsim.dataset`); the message says how many and where the first
+        is (rx, angle in deg, range in m). Checked before any method runs.
+    TypeError, ValueError
+        ``source`` is not a map or an image, a map lacks what ``method`` reads (its
+        structure, its complex profiles), an unknown method or option.
+
     Examples
     --------
     >>> import jax
@@ -153,12 +164,25 @@ def detect(
             "range_extent, angle_extent and value_range are for image paths: an Image carries "
             "its own and a map has axes"
         )
+    if isinstance(source, xr.Dataset):
+        _check_maps(source, options)
     kind = input_kind(source, method)
     route = m.routes[kind]
     function = route.load()
     _check_options(function, options, method, kind)
     native = function(source, **options)
     return unify(native, method, route)
+
+
+def _check_maps(source: xr.Dataset, options: dict) -> None:
+    """Where maps enter the estimators: the map, and a background map, are valid maps with
+    finite cells (:func:`rotsim.dataset.check_map`), or an error naming the first bad cell."""
+    from rotsim.dataset import check_map
+
+    check_map(source, "map")
+    background = options.get("background")
+    if isinstance(background, xr.Dataset):
+        check_map(background, "background")
 
 
 def _check_options(function, options: dict, method: str, kind: str) -> None:

@@ -314,3 +314,20 @@ def test_errors_name_the_problem(tmp_path):
 def test_docstring_examples_run():
     result = doctest.testmod(fig_io, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_one_colour_block_is_no_colour_bar(tmp_path):
+    """Regression (tests/test_properties_files.py, any image read or refused): a tall block of
+    one colour right of the plot box was taken for a colour bar, and its one-colour table
+    failed invert_colormap with "colour table must have shape (n >= 2, 3)", naming no file.
+    It is no colour bar: colormap="auto" falls back to the built-in tables, "bar" refuses."""
+    img = np.full((60, 90, 3), 255, np.uint8)
+    img[10:50, 5:60] = (40, 90, 200)
+    img[10:50, 70:76] = (200, 180, 30)
+    path = tmp_path / "one.png"
+    Image.fromarray(img).save(path)
+    ds = fig_io.read_figure(path, range_extent=(0, 1), angle_extent=(0, 1))
+    cfg = json.loads(ds.attrs["config"])
+    assert cfg["colorbar_box"] is None and cfg["colormap"].startswith("builtin:")
+    with pytest.raises(fig_io.FigureError, match=r"one.png.*no colour bar.*is one colour"):
+        fig_io.read_figure(path, range_extent=(0, 1), angle_extent=(0, 1), colormap="bar")

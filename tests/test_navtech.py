@@ -3,12 +3,15 @@ and the rotated-box matching of detections."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from rotsim.io.navtech import (
     NAVTECH_RANGE_M,
     RadiateBox,
+    ScanError,
     inside_box,
     read_polar_scan,
     read_radiate_boxes,
@@ -72,3 +75,51 @@ def test_inside_box_grows_every_side_by_the_margin(rotation):
         assert inside_box(b, *_polar(near), margin_m=1.0)
         assert not inside_box(b, *_polar(far), margin_m=1.0)
         assert not inside_box(b, *_polar(near), margin_m=0.0)
+
+
+def test_damaged_scans_are_scan_errors(tmp_path, shared_data):
+    """Regression (tests/test_properties_files.py): read through skimage/imageio, random bytes
+    raised imageio's DeprecationWarning of its DICOM plugin (an error under the tests), a PNG
+    with a bad IHDR checksum a SyntaxError, a truncated one an OSError naming no file, and each
+    left the file open (ResourceWarning)."""
+    data = (shared_data / "radiate-fog_6_0" / "Navtech_Polar" / "000001.png").read_bytes()
+    flipped = bytearray(data)
+    flipped[20] ^= 1  # inside IHDR: its CRC no longer matches
+    for name, content in [
+        ("random.png", bytes(range(256)) * 3),
+        ("ihdr.png", bytes(flipped)),
+        ("cut.png", data[: len(data) // 2]),
+    ]:
+        path = tmp_path / name
+        path.write_bytes(content)
+        with pytest.raises(ScanError, match=f"{name}.*not a readable image"):
+            read_polar_scan(path)
+
+
+def test_bad_annotations_name_the_file_and_key(tmp_path):
+    """Regression (tests/test_properties_files.py): these raised KeyError, TypeError,
+    AttributeError or OverflowError, or a ValueError naming no file, or were taken silently
+    (NaN and True as coordinates)."""
+    path = tmp_path / "annotations.json"
+    box = {"position": [1.0, 2.0, 3.0, 4.0], "rotation": 0.0}
+    car = {"id": 1, "class_name": "car"}
+    cases = [
+        ({"id": 1}, r"the top level is a JSON dict"),
+        ([{"class_name": "car", "bboxes": [box]}], r"\[0\] has no key 'id'"),
+        ([{**car, "id": None, "bboxes": [box]}], r'\[0\]\["id"\] is None'),
+        ([{**car, "bboxes": [{"position": [1, 2, 3, 4]}]}], r"has no key 'rotation'"),
+        ([{**car, "bboxes": [{**box, "position": [1, 2]}]}], r'\["position"\] is \[1, 2\]'),
+        ([{**car, "bboxes": [{**box, "position": [True, 2, 3, 4]}]}], r"four finite numbers"),
+        ([{**car, "bboxes": [{**box, "rotation": 10**400}]}], r'\["rotation"\] is 1000'),
+        ([{**car, "bboxes": [0]}], r'\["bboxes"\]\[0\] is 0'),
+    ]
+    for doc, message in cases:
+        path.write_text(json.dumps(doc))
+        with pytest.raises(ScanError, match=message) as err:
+            read_radiate_boxes(path, 1)
+        assert str(path) in str(err.value)
+    path.write_text(
+        '[{"id": 1, "class_name": "car", "bboxes": [{"position": [NaN, 2, 3, 4], "rotation": 0}]}]'
+    )
+    with pytest.raises(ScanError, match=r"is \[nan, 2, 3, 4\], expected four finite"):
+        read_radiate_boxes(path, 1)

@@ -17,6 +17,15 @@ positions returned by :func:`find_ticks` use the same continuous coordinates.
 
 Pixels whose colour is far from every colour of the table (frame lines, tick marks, grid lines,
 text) come out as NaN in :func:`read_figure`.
+
+Errors
+------
+A file that is not a figure raises :class:`FigureError` (a ``ValueError``): not a readable image
+(random bytes, a truncated or damaged file, an image over Pillow's decompression-bomb limit of
+about 89 million pixels), or an image without a plot box (no heat-map region found), or without
+a colour bar where ``colormap="bar"`` asks for one. The message names the file and what was
+expected. A missing file is a ``FileNotFoundError``; bad arguments (extents, a colour table)
+are plain ``ValueError``.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ Box = tuple[int, int, int, int]
 
 __all__ = [
     "PARULA_64",
+    "FigureError",
     "PARULA_R2014B_64",
     "Box",
     "colormap_table",
@@ -198,6 +208,13 @@ PARULA_R2014B_64 = np.array(
 
 BUILTIN_COLORMAPS = ("parula", "parula_r2014b", "jet", "viridis")
 
+
+class FigureError(ValueError):
+    """An image that cannot be read as a heat-map figure: not a readable image, or no plot box
+    (or no colour bar where one is required). The message names the file (where there is one)
+    and what was expected. A ``ValueError``, so callers that catch that keep working."""
+
+
 # A pixel counts as "coloured" (part of a plot, whatever its brightness) above this chroma.
 _CHROMA_FOREGROUND = 0.25
 
@@ -245,8 +262,9 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     ------
     FileNotFoundError
         If ``path`` does not exist.
-    ValueError
-        If the file is not a readable image.
+    FigureError
+        If the file is not a readable image: not an image format Pillow knows, truncated or
+        damaged (any failure to decode it), or over Pillow's decompression-bomb limit.
 
     Examples
     --------
@@ -257,16 +275,29 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     >>> read_image(tmp).shape
     (3, 4, 3)
     """
-    from PIL import Image, UnidentifiedImageError
+    import warnings
+
+    from PIL import Image
 
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise FileNotFoundError(f"figure file {str(p)!r} does not exist")
+    if not p.is_file():
+        raise FigureError(f"figure file {str(p)!r} is not a file (a folder?)")
     try:
-        with Image.open(p) as img:
-            rgba = np.asarray(img.convert("RGBA"))
-    except (UnidentifiedImageError, OSError, ValueError) as exc:
-        raise ValueError(f"figure file {str(p)!r} is not a readable image: {exc}") from exc
+        with warnings.catch_warnings():
+            # past ~89 Mpx Pillow only warns: no figure is that large, a damaged header is
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(p) as img:
+                rgba = np.asarray(img.convert("RGBA"))
+    # Pillow's decoders fail a damaged file in many ways (UnidentifiedImageError, OSError,
+    # SyntaxError, struct.error, EOFError, ...): every one is this file's fault
+    except Exception as exc:
+        raise FigureError(
+            f"figure file {str(p)!r} is not a readable image: {type(exc).__name__}: {exc}"
+        ) from exc
+    if rgba.ndim != 3 or rgba.shape[2] != 4 or rgba.shape[0] < 1 or rgba.shape[1] < 1:
+        raise FigureError(f"figure file {str(p)!r} decodes to shape {rgba.shape}: not an image")
     return _as_rgb(rgba)
 
 
@@ -343,8 +374,10 @@ def find_plot_box(rgb: np.ndarray, *, min_fraction: float = 0.02) -> Box:
 
     Raises
     ------
-    ValueError
+    FigureError
         If no region large enough to be a plot box is found.
+    ValueError
+        If ``rgb`` is not an RGB(A) image.
 
     Examples
     --------
@@ -355,20 +388,20 @@ def find_plot_box(rgb: np.ndarray, *, min_fraction: float = 0.02) -> Box:
     img = _as_rgb(rgb)
     mask, _ = foreground_mask(img)
     if not mask.any():
-        raise ValueError("no plot box found: the image has no pixels darker than its background")
+        raise FigureError("no plot box found: the image has no pixels darker than its background")
     filled = np.asarray(ndimage.binary_fill_holes(mask), dtype=bool)
     labels = np.asarray(measure.label(filled, connectivity=1))
     props = measure.regionprops(labels)
     biggest = max(props, key=lambda p: p.area)
     if biggest.area < min_fraction * mask.size:
-        raise ValueError(
+        raise FigureError(
             f"no plot box found: the largest foreground region covers only "
             f"{biggest.area / mask.size:.2%} of the image (need >= {min_fraction:.0%})"
         )
     r0, c0, r1, c1 = biggest.bbox
     box = _refine_box(labels[r0:r1, c0:c1] == biggest.label)
     if box is None or box[1] - box[0] < 3 or box[3] - box[2] < 3:
-        raise ValueError("no plot box found: the largest region is not a filled rectangle")
+        raise FigureError("no plot box found: the largest region is not a filled rectangle")
     return box[0] + r0, box[1] + r0, box[2] + c0, box[3] + c0
 
 
@@ -797,9 +830,13 @@ def read_figure(
 
     Raises
     ------
-    FileNotFoundError, ValueError
-        Missing or unreadable file, missing or bad extents, no plot box, no colour bar when
-        ``colormap="bar"``.
+    FileNotFoundError
+        No file at ``path``.
+    FigureError
+        The file is not a readable image (:func:`read_image`), has no plot box, or no colour
+        bar when ``colormap="bar"``; the message names the file.
+    ValueError
+        Missing or bad extents, value range or colour table.
 
     Examples
     --------
@@ -823,20 +860,30 @@ def read_figure(
     rgb = read_image(src)
     try:
         box = find_plot_box(rgb)
-    except ValueError as exc:
-        raise ValueError(f"{str(src)!r}: {exc}") from exc
+    except FigureError as exc:
+        raise FigureError(f"figure file {str(src)!r}: {exc}") from exc
     bar = find_colorbar(rgb, box)
     row0, row1, col0, col1 = box
     pixels = rgb[row0:row1, col0:col1]
 
     table_values: np.ndarray | None = None
     if isinstance(colormap, str) and colormap in ("auto", "bar"):
+        one_colour = None
         if bar is not None:
             table, table_values = sample_colorbar(rgb, bar)
             source = "colour bar"
-        elif colormap == "bar":
-            raise ValueError(f"{str(src)!r}: colormap='bar' but no colour bar found right of box")
-        else:
+            if len(table) < 2:
+                # a tall block of one colour right of the box is not a colour bar: no values
+                # can be read off it (regression: invert_colormap's "colour table must have
+                # shape (n >= 2, 3)", naming no file)
+                one_colour, bar, table_values = bar, None, None
+        if bar is None and colormap == "bar":
+            held = "" if one_colour is None else f" (the block at {list(one_colour)} is one colour)"
+            raise FigureError(
+                f"figure file {str(src)!r}: colormap='bar' but no colour bar found right of the "
+                f"plot box {list(box)}{held}"
+            )
+        if bar is None:
             sample = pixels[:: max(1, pixels.shape[0] // 64), :: max(1, pixels.shape[1] // 64)]
             scores = {}
             for name in BUILTIN_COLORMAPS:

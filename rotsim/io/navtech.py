@@ -11,12 +11,28 @@ clockwise from straight ahead): ``position = [x, y, w, h]`` (the top-left corner
 unrotated box) and ``rotation`` in degrees, the corners turned about the box centre by
 ``-rotation`` (as the RADIATE SDK draws them). :func:`inside_box` tests a detection (range,
 azimuth) against such a box grown by a margin.
+
+Errors
+------
+A scan image or an annotations file that cannot be read raises :class:`ScanError` (a
+``ValueError``), its message naming the file and what was expected: for a scan, an image
+Pillow cannot decode (random bytes, truncated, damaged) or one that is not greyscale (a 2-D
+image of modes ``L``, ``I;16``, ``I``, ``F`` or ``1``) of finite values; for annotations, the
+byte offset where the file stops being UTF-8 JSON, or the JSON key (as a path such as
+``[3]["bboxes"][0]["position"]``) that is missing or of the wrong type: the top level is a list
+of objects, each with an integer ``id``, a string ``class_name`` and a list ``bboxes`` whose
+entries are ``[]``, ``{}`` or ``null`` (absent in that frame) or an object with ``position``
+(four finite numbers, width and height not negative) and ``rotation`` (a finite number).
+A missing file is a ``FileNotFoundError``; bad arguments (spacings, frame numbers) are plain
+``ValueError``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +44,7 @@ __all__ = [
     "NAVTECH_AZIMUTH_DEG",
     "NAVTECH_RANGE_M",
     "RadiateBox",
+    "ScanError",
     "inside_box",
     "read_polar_scan",
     "read_radiate_boxes",
@@ -36,6 +53,16 @@ __all__ = [
 NAVTECH_RANGE_M = 0.173611  # m per range bin (and per Cartesian pixel)
 NAVTECH_AZIMUTH_DEG = 0.9  # deg per azimuth bin (400 per turn)
 CARTESIAN_CENTRE_PX = 576.0
+
+# greyscale modes Pillow reads as one 2-D array of numbers
+_GREY_MODES = ("L", "I;16", "I;16L", "I;16B", "I", "F", "1")
+
+
+class ScanError(ValueError):
+    """A scan image or an annotations file that cannot be read or is not what this module
+    reads (the module docstring's *Errors*): the message names the file and the byte offset,
+    JSON key or image property at fault. A ``ValueError``, so callers that catch that keep
+    working."""
 
 
 def read_polar_scan(
@@ -60,12 +87,33 @@ def read_polar_scan(
         dB per image count. The sensor log-scales its FFT power to uint8 and the files do not
         say by how much: 1 dB per count is assumed unless given (it changes only how the
         detectors turn dB into power, not where peaks are).
+
+    Returns
+    -------
+    xarray.Dataset
+        The map (:func:`rotsim.dataset.make_map`): intensity (1, azimuth, range) of the image's
+        counts times ``db_per_count``, ``angle_deg`` ``k * azimuth_deg``, ``range_m``
+        ``i * range_m``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    ScanError
+        Not an image Pillow decodes (random bytes, truncated, damaged; over its
+        decompression-bomb limit), not a 2-D greyscale image, or values that are not finite.
+    ValueError
+        A spacing that is not a positive finite number, ``range_axis`` not 0 or 1.
     """
-    from skimage import io as skio
+    import warnings
+
+    from PIL import Image
 
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise FileNotFoundError(f"scan image {str(p)!r} does not exist")
+    if not p.is_file():
+        raise ScanError(f"scan image {str(p)!r} is not a file (a folder?)")
     for name, v in (
         ("range_m", range_m),
         ("azimuth_deg", azimuth_deg),
@@ -75,11 +123,29 @@ def read_polar_scan(
             raise ValueError(f"{name} is {v!r}, expected a positive spacing")
     if range_axis not in (0, 1):
         raise ValueError(f"range_axis is {range_axis!r}, expected 0 or 1")
-    img = np.asarray(skio.imread(p))
-    if img.ndim != 2:
-        raise ValueError(
-            f"{p}: the scan image has shape {img.shape}; expected a 2-D greyscale image "
-            "(range x azimuth)"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(p) as im:
+                mode = im.mode
+                img = np.array(im)
+    # Pillow fails a damaged file in many ways (UnidentifiedImageError, OSError, SyntaxError,
+    # struct.error, EOFError, ...): every one is this file's fault
+    except Exception as exc:
+        raise ScanError(
+            f"scan image {str(p)!r} is not a readable image: {type(exc).__name__}: {exc}"
+        ) from exc
+    if mode not in _GREY_MODES or img.ndim != 2:
+        raise ScanError(
+            f"scan image {str(p)!r} is a mode {mode!r} image of shape {img.shape}; expected a "
+            f"2-D greyscale image (range x azimuth, mode one of {_GREY_MODES})"
+        )
+    if img.dtype.kind == "f" and not np.all(np.isfinite(img)):
+        bad = ~np.isfinite(img)
+        i, k = (int(v) for v in np.argwhere(bad)[0])
+        raise ScanError(
+            f"scan image {str(p)!r} has {int(bad.sum())} pixels that are not finite numbers, "
+            f"the first at row {i}, column {k}"
         )
     polar = img if range_axis == 1 else img.T  # (azimuth, range), the paper's layout
     n_az, n_r = polar.shape
@@ -133,29 +199,131 @@ class RadiateBox:
         return float(np.degrees(np.arctan2(x, y)) % 360.0)
 
 
+def _key_path(keys: tuple[int | str, ...]) -> str:
+    return "".join(f"[{k}]" if isinstance(k, int) else f"[{json.dumps(k)}]" for k in keys)
+
+
+_SHOW = reprlib.Repr()  # values in messages: long lists, strings and integers cut short
+_SHOW.maxlist, _SHOW.maxdict, _SHOW.maxstring, _SHOW.maxlong, _SHOW.maxother = 6, 4, 40, 40, 40
+
+
+def _finite(value: object) -> bool:
+    """A JSON number (not a bool) that is a finite float (not NaN, not past float64)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an integer of hundreds of digits
+        return False
+
+
 def read_radiate_boxes(path: str | os.PathLike[str], frame: int) -> list[RadiateBox]:
     """The boxes of RADIATE frame ``frame`` (1-based, as the image names): entry ``frame - 1``
-    of each object's ``bboxes``."""
+    of each object's ``bboxes``.
+
+    Parameters
+    ----------
+    path : str or path
+        RADIATE's ``annotations.json`` (the module docstring gives its layout).
+    frame : int
+        The frame, 1-based.
+
+    Returns
+    -------
+    list of RadiateBox
+        One per object present in that frame (an empty entry, ``[]``, ``{}`` or ``null``, is an
+        object absent there), in the file's order.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    ScanError
+        The file is not UTF-8 JSON (the byte offset), a key the frame's boxes need is missing
+        or of the wrong type (its path, e.g. ``[3]["bboxes"][0]["position"]``), or ``frame``
+        is past an object's annotated frames.
+    ValueError
+        ``frame`` is not a positive integer.
+    """
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"annotations {str(p)!r} do not exist")
+    where = f"annotations {str(p)!r}"
+    if not p.exists():
+        raise FileNotFoundError(f"{where} do not exist")
     if isinstance(frame, bool) or not isinstance(frame, int) or frame < 1:
         raise ValueError(f"frame is {frame!r}, expected a 1-based frame number")
-    objects = json.loads(p.read_text())
+    if not p.is_file():
+        raise ScanError(f"{where} are not a file (a folder?)")
+    data = p.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScanError(
+            f"{where} are not UTF-8 text: byte offset {exc.start} ({exc.reason})"
+        ) from exc
+    try:
+        objects = json.loads(text)
+    except json.JSONDecodeError as exc:
+        offset = len(text[: exc.pos].encode("utf-8"))
+        raise ScanError(
+            f"{where} are not valid JSON: {exc.msg} at byte offset {offset} (line {exc.lineno}, "
+            f"column {exc.colno})"
+        ) from exc
+    except (ValueError, RecursionError) as exc:  # integers past the digit limit, deep nesting
+        raise ScanError(f"{where} are not JSON this reader takes: {exc}") from exc
+
+    show = _SHOW.repr
+
+    def fail(keys: tuple[int | str, ...], what: str) -> ScanError:
+        return ScanError(f"{where}: {_key_path(keys) or 'the top level'} {what}")
+
+    if not isinstance(objects, list):
+        raise fail((), f"is a JSON {type(objects).__name__}, expected a list of objects")
     out = []
-    for obj in objects:
-        boxes = obj.get("bboxes", [])
+    for n, obj in enumerate(objects):
+        if not isinstance(obj, dict):
+            raise fail((n,), f"is a JSON {type(obj).__name__}, expected an object")
+        for key, ok, expected in (
+            ("id", lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+            ("class_name", lambda v: isinstance(v, str), "a string"),
+            ("bboxes", lambda v: isinstance(v, list), "a list (one entry per frame)"),
+        ):
+            if key not in obj:
+                raise fail((n,), f"has no key {key!r} (keys: {show(sorted(obj))})")
+            if not ok(obj[key]):
+                raise fail((n, key), f"is {show(obj[key])}, expected {expected}")
+        boxes = obj["bboxes"]
         if frame - 1 >= len(boxes):
-            raise ValueError(
-                f"frame {frame} is past object {obj.get('id')}'s {len(boxes)} annotated frames"
+            raise fail(
+                (n, "bboxes"),
+                f"has {len(boxes)} entries (object {obj['id']}'s annotated frames): frame "
+                f"{frame} is past them",
             )
         b = boxes[frame - 1]
-        if not b:
+        at: tuple[int | str, ...] = (n, "bboxes", frame - 1)
+        if b is None or (isinstance(b, list | dict) and not b):
             continue
-        x, y, w, h = (float(v) for v in b["position"])
-        out.append(
-            RadiateBox(int(obj["id"]), str(obj["class_name"]), x, y, w, h, float(b["rotation"]))
-        )
+        if not isinstance(b, dict):
+            raise fail(at, f"is {show(b)}, expected an object with position and rotation, or []")
+        for key in ("position", "rotation"):
+            if key not in b:
+                raise fail(at, f"has no key {key!r} (keys: {show(sorted(b))})")
+        pos, rotation = b["position"], b["rotation"]
+        if not isinstance(pos, list) or len(pos) != 4 or not all(_finite(v) for v in pos):
+            raise fail(
+                (*at, "position"),
+                f"is {show(pos)}, expected four finite numbers [x, y, w, h]",
+            )
+        if pos[2] < 0 or pos[3] < 0:
+            raise fail(
+                (*at, "position"),
+                f"is {show(pos)}: its width and height must not be negative",
+            )
+        if not _finite(rotation):
+            raise fail(
+                (*at, "rotation"), f"is {show(rotation)}, expected a finite number (degrees)"
+            )
+        x, y, w, h = (float(v) for v in pos)
+        out.append(RadiateBox(obj["id"], obj["class_name"], x, y, w, h, float(rotation)))
     return out
 
 

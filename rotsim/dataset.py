@@ -17,12 +17,33 @@ The accessors every estimator reads a map through live here too: the radar a map
 with (:func:`map_radar`, from its stored configuration, :func:`map_config`), the window of its
 model (:func:`map_window`), its receivers' mean in the mode's linear quantity (:func:`map_data`)
 and whether a map of the empty site fits it (:func:`check_background`).
+
+Finite cells
+------------
+A map's cells are numbers: :func:`check_map` (which every estimator, :func:`save_map`,
+:func:`load_map` and :func:`rotsim.render.render_figure` call) refuses a map with NaN or
+``+inf`` cells, or ``-inf`` in a linear map, with a :class:`NonFiniteMapError` naming how many
+there are and where the first is (receiver, angle in degrees, range in metres). Two
+exceptions, both what the readers write: ``-inf`` in a dB map is zero (MATLAB's
+``mag2db(0)``, the blanked near-range bins of :func:`rotsim.maps.range_angle_map`), and NaN in
+a ``figure`` map is a pixel no colour of the figure's table explains (frame line, tick, text:
+:func:`rotsim.io.figure.read_figure`), a missing cell.
+
+Map files
+---------
+:func:`load_map` raises :class:`MapFileError` (a ``ValueError``) for a file that is not
+readable NetCDF (random bytes, a truncated or damaged file) or not a valid map: the message
+names the file and the variable, coordinate or attribute, and what was expected (dims, dtype,
+finite strictly monotonic axes, ``mode`` of :data:`MODES`, ``quantity`` of
+:data:`QUANTITIES`, ``db`` 0 or 1, ``config`` a JSON object).
 """
 
 from __future__ import annotations
 
 import json
+import mmap
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,8 +55,41 @@ from rotsim.atomic import atomic_path
 if TYPE_CHECKING:
     from rotsim.signal import Radar
 
+__all__ = [
+    "MODES",
+    "QUANTITIES",
+    "MapFileError",
+    "NonFiniteMapError",
+    "check_background",
+    "check_finite",
+    "check_map",
+    "check_profiles",
+    "load_map",
+    "make_map",
+    "map_config",
+    "map_data",
+    "map_radar",
+    "map_window",
+    "profiles",
+    "save_map",
+    "with_profiles",
+]
+
 MODES = ("reference", "calibrated", "magnitude", "awr1843", "figure", "scan")
 QUANTITIES = ("normalised magnitude", "power", "magnitude", "intensity")
+
+
+class MapFileError(ValueError):
+    """A map file (``map.nc``) that cannot be read or is not a valid rotsim map.
+
+    The message names the file and the variable, coordinate or attribute at fault and what was
+    expected. A ``ValueError``, so callers that catch that keep working.
+    """
+
+
+class NonFiniteMapError(ValueError):
+    """A map with cells that are not numbers (see the module docstring's *Finite cells*): the
+    message says how many and where the first is (rx index, angle in deg, range in m)."""
 
 
 def make_map(
@@ -84,8 +138,33 @@ def make_map(
     )
 
 
-def check_map(ds: object, name: str = "map") -> xr.Dataset:
-    """Raise a clear error unless ``ds`` is a map Dataset as described in this module."""
+def check_map(ds: object, name: str = "map", *, finite: bool = True) -> xr.Dataset:
+    """Raise a clear error unless ``ds`` is a map Dataset as described in this module.
+
+    Parameters
+    ----------
+    ds : object
+        The map.
+    name : str
+        What the messages call it.
+    finite : bool
+        Also refuse cells that are not numbers (:func:`check_finite`).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds``.
+
+    Raises
+    ------
+    TypeError
+        ``ds`` is not an ``xarray.Dataset``.
+    ValueError
+        No ``intensity`` over (rx, angle, range) of real numbers, no ``angle_deg`` or
+        ``range_m`` coordinate, no ``mode``, ``quantity`` or ``db`` attribute.
+    NonFiniteMapError
+        With ``finite``: NaN or infinite cells (:func:`check_finite`).
+    """
     if not isinstance(ds, xr.Dataset):
         raise TypeError(f"{name} must be an xarray.Dataset from rotsim; got {type(ds).__name__}")
     if "intensity" not in ds:
@@ -99,7 +178,98 @@ def check_map(ds: object, name: str = "map") -> xr.Dataset:
     for attr in ("mode", "quantity", "db"):
         if attr not in ds.attrs:
             raise ValueError(f"{name} has no attribute {attr!r}")
+    dtype = ds["intensity"].dtype
+    if dtype == np.bool_ or not (
+        np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)
+    ):
+        raise ValueError(f"{name}.intensity has dtype {dtype}, expected real numbers")
+    if finite:
+        check_finite(ds, name)
     return ds
+
+
+def _db_flag(value: object) -> bool | None:
+    """The ``db`` attribute as a bool, or None where it is not 0 or 1."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        return None
+    return bool(value) if int(value) in (0, 1) else None
+
+
+def _first_cell(ds: xr.Dataset, bad: np.ndarray) -> str:
+    """Where the first True cell of ``bad`` (rx, angle, range) lies, in words."""
+    r, i, j = (int(k) for k in np.unravel_index(int(np.flatnonzero(bad)[0]), bad.shape))
+    angle = float(np.asarray(ds["angle_deg"].values, dtype=np.float64)[i])
+    rng = float(np.asarray(ds["range_m"].values, dtype=np.float64)[j])
+    return f"rx {r}, angle {angle:g} deg, range {rng:g} m (cell [{r}, {i}, {j}])"
+
+
+def check_finite(ds: xr.Dataset, name: str = "map") -> xr.Dataset:
+    """Raise :class:`NonFiniteMapError` unless every cell of ``ds.intensity`` is a number.
+
+    NaN and ``+inf`` are refused, and ``-inf`` in a linear map; ``-inf`` in a dB map (zero)
+    and NaN in a ``figure`` map (a pixel no colour explains) are kept (the module docstring).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A map with ``intensity`` (rx, angle, range) and its axes (:func:`check_map`'s
+        structure; this function does not check it again).
+    name : str
+        What the message calls the map (a variable's name, a file).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds``.
+
+    Raises
+    ------
+    NonFiniteMapError
+        The count of bad cells (by kind) and the first one's rx index, angle (deg) and range
+        (m), in (rx, angle, range) order.
+
+    Examples
+    --------
+    >>> m = make_map(np.array([[[1.0, np.nan]]]), [30.0], [2.0, 2.5], mode="magnitude",
+    ...              quantity="magnitude", db=True)
+    >>> try:
+    ...     check_finite(m)
+    ... except NonFiniteMapError as err:
+    ...     print(str(err).split(": ")[1].split(";")[0])
+    the first at rx 0, angle 30 deg, range 2.5 m (cell [0, 0, 1])
+    >>> db = make_map(np.array([[[-np.inf, 3.0]]]), [30.0], [2.0, 2.5], mode="magnitude",
+    ...               quantity="magnitude", db=True)
+    >>> check_finite(db) is db  # -inf dB: zero
+    True
+    """
+    values = np.asarray(ds["intensity"].values)
+    if not np.issubdtype(values.dtype, np.floating):
+        return ds  # integers are finite
+    if np.all(np.isfinite(values)):
+        return ds
+    db = _db_flag(ds.attrs.get("db"))
+    figure = ds.attrs.get("mode") == "figure"
+    nan = np.isnan(values)
+    kinds = {
+        "NaN": nan if not figure else np.zeros_like(nan),
+        "+inf": np.isposinf(values),
+        "-inf": np.isneginf(values) if not db else np.zeros_like(nan),
+    }
+    bad = kinds["NaN"] | kinds["+inf"] | kinds["-inf"]
+    n = int(bad.sum())
+    if n == 0:
+        return ds
+    counts = ", ".join(f"{int(m.sum())} {k}" for k, m in kinds.items() if m.any())
+    aside = [
+        *(["-inf, zero, aside in a dB map"] if db else []),
+        *(["NaN, a pixel no colour explains, aside in a figure map"] if figure else []),
+    ]
+    raise NonFiniteMapError(
+        f"{name}.intensity has {n} cell{'s' if n > 1 else ''} that "
+        f"{'are not finite numbers' if n > 1 else 'is not a finite number'} ({counts}) "
+        f"of {values.size}: the first at {_first_cell(ds, bad)}; a map's cells must be finite"
+        + (f" ({'; '.join(aside)})" if aside else "")
+    )
 
 
 def with_profiles(
@@ -200,14 +370,29 @@ def map_window(ds: xr.Dataset) -> str:
 
 
 def map_data(ds: xr.Dataset) -> tuple[np.ndarray, int]:
-    """The receivers' mean map in the mode's linear quantity (angle, range), and their count."""
+    """The receivers' mean map in the mode's linear quantity (angle, range), and their count.
+
+    Raises
+    ------
+    NonFiniteMapError
+        A cell that is not a finite number in linear units: NaN (a figure's too: the fits need
+        every cell), infinite, or dB past float64's range; the count and the first one's rx,
+        angle and range.
+    """
     check_map(ds, "ds")
     values = np.asarray(ds["intensity"].values, dtype=np.float64)
     if int(ds.attrs["db"]):
         factor = 10.0 if ds.attrs["quantity"] == "power" else 20.0
-        values = 10.0 ** (values / factor)  # -inf dB (blanked bins) -> 0
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"ds.intensity has {int(np.sum(~np.isfinite(values)))} non-finite values")
+        with np.errstate(over="ignore"):
+            values = 10.0 ** (values / factor)  # -inf dB (blanked bins) -> 0
+    bad = ~np.isfinite(values)
+    if bad.any():
+        n, nan = int(bad.sum()), int(np.isnan(values).sum())
+        raise NonFiniteMapError(
+            f"ds.intensity has {n} cells that are not finite in linear units ({nan} NaN, "
+            f"{n - nan} past float64's range) of {values.size}: the first at "
+            f"{_first_cell(ds, bad)}; the fits need every cell"
+        )
     return values.mean(axis=0), values.shape[0]
 
 
@@ -251,21 +436,256 @@ def check_background(ds: xr.Dataset, empty: xr.Dataset) -> None:
 
 
 def save_map(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
-    """Write a map to NetCDF atomically (temporary file in the same folder, then rename)."""
+    """Write a map to NetCDF atomically (temporary file in the same folder, then rename).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A valid map (:func:`check_map`, finite cells included).
+    path : str or path
+        The file (``map.nc``); :func:`load_map` reads it back as it was.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    TypeError, ValueError
+        ``ds`` is not a valid map (:func:`check_map`; :class:`NonFiniteMapError` for NaN or
+        infinite cells).
+    OSError
+        The write fails (:func:`rotsim.atomic.atomic_path`).
+    """
     check_map(ds)
+    # encoded in memory, then written as plain bytes: HDF5 turns a refused write (a full disk, a
+    # file-size limit) into a RuntimeError and can crash the process on exit after one, while
+    # a plain write raises the OSError the system gave
+    payload = ds.to_netcdf(engine="h5netcdf")
     with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine="h5netcdf")
+        tmp.write_bytes(bytes(payload) if payload is not None else b"")
     return Path(path)
 
 
-def load_map(path: str | os.PathLike[str]) -> xr.Dataset:
-    """Read a map written by :func:`save_map`, with a clear error for a missing or foreign file."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"map file {str(path)!r} does not exist")
+def _real(dtype: np.dtype) -> bool:
+    return dtype != np.bool_ and (
+        np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating)
+    )
+
+
+def _check_axis(
+    ds: xr.Dataset, coord: str, dim: str, where: str, *, monotonic: bool = True
+) -> None:
+    """A map file's axis: on its dim, real, finite and (``monotonic``) strictly monotonic."""
+    if coord not in ds.coords:
+        raise MapFileError(
+            f"{where} has no coordinate {coord!r} (coordinates: {sorted(map(str, ds.coords))})"
+        )
+    c = ds[coord]
+    if c.dims != (dim,):
+        raise MapFileError(f"{where}: coordinate {coord!r} has dims {c.dims}, expected ({dim!r},)")
+    if not _real(c.dtype):
+        raise MapFileError(f"{where}: coordinate {coord!r} has dtype {c.dtype}, expected numbers")
+    v = np.asarray(c.values, dtype=np.float64)
+    if not np.all(np.isfinite(v)):
+        k = int(np.flatnonzero(~np.isfinite(v))[0])
+        raise MapFileError(
+            f"{where}: coordinate {coord!r} has {int(np.sum(~np.isfinite(v)))} non-finite "
+            f"values, the first {v[k]} at index {k}: expected finite numbers"
+        )
+    step = np.diff(v)
+    if monotonic and v.size > 1 and not (np.all(step > 0) or np.all(step < 0)):
+        sign = np.sign(step[0])
+        k = int(np.flatnonzero(np.sign(step) != sign)[0]) if sign else 0
+        raise MapFileError(
+            f"{where}: coordinate {coord!r} is not strictly monotonic (index {k}: {v[k]!r}, "
+            f"index {k + 1}: {v[k + 1]!r}): expected strictly increasing or decreasing values"
+        )
+
+
+def _check_attrs(ds: xr.Dataset, where: str) -> None:
+    for attr in ("mode", "quantity", "db", "config"):
+        if attr not in ds.attrs:
+            raise MapFileError(
+                f"{where} has no attribute {attr!r} (attributes: {sorted(ds.attrs)})"
+            )
+    for attr, allowed in (("mode", MODES), ("quantity", QUANTITIES)):
+        value = ds.attrs[attr]
+        if not isinstance(value, str) or value not in allowed:
+            raise MapFileError(
+                f"{where}: attribute {attr!r} is {value!r}, expected one of {allowed}"
+            )
+    if _db_flag(ds.attrs["db"]) is None:
+        raise MapFileError(f"{where}: attribute 'db' is {ds.attrs['db']!r}, expected 0 or 1")
+    config = ds.attrs["config"]
+    if not isinstance(config, str):
+        raise MapFileError(
+            f"{where}: attribute 'config' is a {type(config).__name__}, expected JSON text"
+        )
     try:
+        parsed = json.loads(config)
+    except ValueError as exc:  # JSONDecodeError, and integers past Python's digit limit
+        at = f" at character {exc.pos}" if isinstance(exc, json.JSONDecodeError) else ""
+        raise MapFileError(f"{where}: attribute 'config' is not valid JSON{at}: {exc}") from exc
+    except RecursionError as exc:
+        raise MapFileError(f"{where}: attribute 'config' is JSON nested too deeply") from exc
+    if not isinstance(parsed, dict):
+        raise MapFileError(
+            f"{where}: attribute 'config' holds a JSON {type(parsed).__name__}, expected an "
+            "object ({...})"
+        )
+
+
+def _check_file(ds: xr.Dataset, where: str) -> None:
+    """Raise :class:`MapFileError` unless a loaded file is a valid map."""
+    if "intensity" not in ds.data_vars:
+        raise MapFileError(
+            f"{where} has no data variable 'intensity' "
+            f"(variables: {sorted(map(str, ds.data_vars))})"
+        )
+    v = ds["intensity"]
+    if v.dims != ("rx", "angle", "range"):
+        raise MapFileError(
+            f"{where}: variable 'intensity' has dims {v.dims}, expected ('rx', 'angle', 'range')"
+        )
+    if not _real(v.dtype):
+        raise MapFileError(
+            f"{where}: variable 'intensity' has dtype {v.dtype}, expected real numbers"
+        )
+    if 0 in v.shape:
+        raise MapFileError(
+            f"{where}: variable 'intensity' has shape {v.shape}: expected at least one "
+            "receiver, angle and range"
+        )
+    _check_axis(ds, "angle_deg", "angle", where)
+    _check_axis(ds, "range_m", "range", where)
+    _check_attrs(ds, where)
+    if "profile" in ds.data_vars:
+        p = ds["profile"]
+        if p.dims != ("rx", "frame", "bin", "part") or p.sizes["part"] != 2:
+            raise MapFileError(
+                f"{where}: variable 'profile' has dims {p.dims} and shape {p.shape}, expected "
+                "('rx', 'frame', 'bin', 'part') with 2 parts (real, imaginary)"
+            )
+        if not np.issubdtype(p.dtype, np.floating):
+            raise MapFileError(f"{where}: variable 'profile' has dtype {p.dtype}, expected floats")
+        _check_axis(ds, "frame_deg", "frame", where, monotonic=False)
+        _check_axis(ds, "bin_m", "bin", where, monotonic=False)
+
+
+_GLOBAL_HEAP = re.compile(rb"GCOL\x01\x00\x00\x00")  # signature, version 1, reserved zeros
+
+
+def _check_global_heaps(path: Path, where: str) -> None:
+    """Walk every HDF5 global heap collection of the file: its objects must tile it exactly.
+
+    The variable-length attributes of a NetCDF-4 file (strings, ``DIMENSION_LIST``) live in
+    these collections, and HDF5 (1.14, as h5py bundles it) loops forever, in C where no signal
+    reaches it, reading such an attribute from a collection whose object sizes no longer add
+    up (one flipped bit in a size is enough). The layout (HDF5 file format, "Global Heap"):
+    ``GCOL``, version 1, three reserved bytes, the collection's size (8 bytes, little-endian,
+    header included), then objects of a 16-byte header (index, reference count, reserved,
+    size) and their data padded to 8 bytes; index 0 is the free space, whose size runs to the
+    collection's end.
+    """
+    with open(path, "rb") as f:
+        try:
+            view = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        except ValueError:  # an empty file: nothing to walk
+            return
+    with view:
+        n = len(view)
+        for m in _GLOBAL_HEAP.finditer(view):
+            start = m.start()
+            size = int.from_bytes(view[start + 8 : start + 16], "little")
+            end = start + size
+            if size < 16 or end > n:
+                raise MapFileError(
+                    f"{where} is not a readable NetCDF map: the HDF5 global heap at byte "
+                    f"offset {start} claims {size} bytes, past the file's {n}"
+                )
+            p = start + 16
+            while p < end:
+                if p + 16 > end:
+                    break  # too little room left for a free-space object: none is written
+                idx = int.from_bytes(view[p : p + 2], "little")
+                obj = int.from_bytes(view[p + 8 : p + 16], "little")
+                if idx == 0:
+                    if p + obj != end:
+                        raise MapFileError(
+                            f"{where} is not a readable NetCDF map: the HDF5 global heap at byte "
+                            f"offset {start} is damaged (its free space at byte offset {p} "
+                            f"ends at {p + obj}, the heap at {end})"
+                        )
+                    break
+                p += 16 + (obj + 7) // 8 * 8
+                if p > end:
+                    raise MapFileError(
+                        f"{where} is not a readable NetCDF map: the HDF5 global heap at byte "
+                        f"offset {start} is damaged (object {idx} runs to byte {p}, past the "
+                        f"heap's end at {end})"
+                    )
+
+
+def _check_hdf5(path: Path) -> None:
+    """Open the file with h5py and read what ``h5netcdf.File`` reads before it can close
+    itself: a file that fails there leaves a half-made ``h5netcdf.File`` whose ``__del__``
+    raises (``AttributeError: _writable``, printed as an unraisable exception to stderr when it
+    is collected, long after the error), so such a file must fail here instead."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        f.attrs.get("_nc3_strict")
+        _ = f.filename
+
+
+def load_map(path: str | os.PathLike[str]) -> xr.Dataset:
+    """Read a map written by :func:`save_map`, with a clear error for a missing or foreign file.
+
+    Parameters
+    ----------
+    path : str or path
+        A ``map.nc``.
+
+    Returns
+    -------
+    xarray.Dataset
+        The map as :func:`save_map` wrote it (values, coordinates and attributes), in memory.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    MapFileError
+        Not readable NetCDF (random bytes, truncated, damaged), or not a valid map: no
+        ``intensity`` over (rx, angle, range) of real numbers with at least one cell, an axis
+        (``angle_deg``, ``range_m``) missing, on another dim, not numbers, not finite or not
+        strictly monotonic (``frame_deg``, ``bin_m`` with a ``profile``: missing, on another
+        dim, not finite numbers), a ``profile`` not over (rx, frame, bin, part), an attribute
+        (``mode``, ``quantity``, ``db``, ``config``) missing or out of its values, or cells
+        that are not finite numbers (:func:`check_finite`). The message names the file and
+        the field.
+    """
+    path = Path(path)
+    where = f"map file {str(path)!r}"
+    if not path.exists():
+        raise FileNotFoundError(f"{where} does not exist")
+    if not path.is_file():
+        raise MapFileError(f"{where} is not a file (a folder?)")
+    _check_global_heaps(path, where)
+    try:
+        _check_hdf5(path)
         with xr.open_dataset(path, engine="h5netcdf") as ds:
             loaded = ds.load()
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{str(path)!r} is not a readable NetCDF map: {exc}") from exc
-    return check_map(loaded, name=str(path))
+    # a damaged file fails h5py, h5netcdf and xarray's decoding in many ways (OSError,
+    # KeyError, TypeError, IndexError, ...): every one is this file's fault
+    except Exception as exc:
+        raise MapFileError(
+            f"{where} is not a readable NetCDF map: {type(exc).__name__}: {exc}"
+        ) from exc
+    _check_file(loaded, where)
+    try:
+        return check_map(loaded, name=where)
+    except ValueError as exc:
+        raise MapFileError(str(exc)) from exc

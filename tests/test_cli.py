@@ -190,6 +190,8 @@ rcs_dbsm = -5.0
 """
 
 
+@pytest.mark.slow  # 100 s on 2 cores, most of it compiling the focus: the default run must
+# stay under 10 minutes (tests/test_focus.py and tests/test_coherent.py test the methods)
 def test_simulate_with_profiles_then_estimate_with_the_focus(tmp_path, capsys):
     """A user's path: a capture's map with its complex profiles, then --method coherent (the
     focus, and the phase's own detections after it): the fit's azimuths kept in

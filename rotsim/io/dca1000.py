@@ -42,14 +42,16 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "LAYOUTS",
+    "ByteStream",
     "Capture",
     "CaptureError",
     "Layout",
+    "as_words",
     "decode",
     "encode",
     "frame_nbytes",
     "open_capture",
-    "ByteStream",
+    "quantise",
     "write_capture",
 ]
 
@@ -134,8 +136,9 @@ def frame_nbytes(*, samples: int, chirps: int, rx: int) -> int:
 # pure transforms
 
 
-def _quantise(x: NDArray[Any], what: str) -> NDArray[np.int16]:
-    """Round half to even, clip to int16, cast (see the module docstring)."""
+def quantise(x: NDArray[Any], what: str) -> NDArray[np.int16]:
+    """ADC words of real values ``x``: rounded half to even, clipped to int16 (see the module
+    docstring); ``what`` names ``x`` in the errors (non-finite or non-numeric values)."""
     if x.dtype.kind == "u":
         return np.minimum(x, _INT16_MAX).astype(np.int16)
     if x.dtype.kind == "i":
@@ -195,10 +198,10 @@ def encode(iq: ArrayLike, *, layout: Layout) -> NDArray[np.int16]:
     f, c, r, s = x.shape
     _check_dims(samples=s, chirps=c, rx=r, layout=lay)
     if np.iscomplexobj(x):
-        i_part = _quantise(np.real(x), "iq")
-        q_part = _quantise(np.imag(x), "iq")
+        i_part = quantise(np.real(x), "iq")
+        q_part = quantise(np.imag(x), "iq")
     else:
-        i_part = _quantise(x, "iq")
+        i_part = quantise(x, "iq")
         q_part = np.zeros_like(i_part)
 
     if lay == "4lane":
@@ -214,7 +217,9 @@ def encode(iq: ArrayLike, *, layout: Layout) -> NDArray[np.int16]:
     return out.reshape(-1)
 
 
-def _as_words(words: Any) -> NDArray[np.int16]:
+def as_words(words: Any) -> NDArray[np.int16]:
+    """``words`` as int16 words: bytes read little-endian, or a 1-D integer array whose values
+    fit int16 (:class:`CaptureError` otherwise)."""
     if isinstance(words, bytes | bytearray | memoryview):
         buf = memoryview(words).cast("B")
         if buf.nbytes % _WORD_NBYTES:
@@ -276,7 +281,7 @@ def decode(
     [(1+5j), (2+6j)]
     """
     s, c, r, lay = _check_dims(samples=samples, chirps=chirps, rx=rx, layout=layout)
-    w = _as_words(words)
+    w = as_words(words)
     per_frame = s * c * r * 2
     fb = per_frame * _WORD_NBYTES
     if w.size == 0:

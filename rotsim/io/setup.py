@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rotsim import config as cfgmod
-from rotsim.io.dca1000 import CaptureError, Layout, _as_words, _quantise, decode
+from rotsim.io.dca1000 import CaptureError, Layout, as_words, decode, quantise
 
 __all__ = [
     "HPF1_HZ",
@@ -512,7 +512,7 @@ def decode_words(words: NDArray[np.int16], setup: CaptureSetup) -> NDArray[np.co
     >>> decode_words(np.array([5, 6, 1, 2], np.int16), s).ravel().tolist()  # Q first
     [(1+5j), (2+6j)]
     """
-    w = _sign_extend(_as_words(words), setup.adc_bits)
+    w = _sign_extend(as_words(words), setup.adc_bits)
     per = setup.words_per_frame
     if w.size == 0 or w.size % per:
         raise CaptureError(
@@ -562,7 +562,7 @@ def encode_words(iq: NDArray[Any], setup: CaptureSetup) -> NDArray[np.int16]:
             x = np.imag(x) + 1j * np.real(x)
         w = encode(x, layout=setup.layout)
     else:
-        real = _quantise(np.real(x), "iq")
+        real = quantise(np.real(x), "iq")
         w = (real.transpose(0, 1, 3, 2) if setup.lanes == 4 else real).reshape(-1)
     if setup.adc_bits < 16:
         lo, hi = -(1 << (setup.adc_bits - 1)), (1 << (setup.adc_bits - 1)) - 1

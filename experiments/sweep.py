@@ -21,7 +21,6 @@ import itertools
 import json
 import math
 import shutil
-import tomllib
 import warnings
 import zlib
 from collections.abc import Callable, Iterable, Sequence
@@ -40,6 +39,7 @@ from rotsim import scene as scenemod
 from rotsim.atomic import atomic_path
 from rotsim.presets import SITE_NAMES
 from rotsim.site import SITE_KEYS, SiteError, check_count, check_number
+from rotsim.tomlio import read_toml
 
 __all__ = [
     "ESTIMATORS",
@@ -180,12 +180,7 @@ def load_grid(path: str | Path) -> Grid:
     path = Path(path)
     if not path.is_file():
         raise GridError(f"grid file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise GridError(f"{path}: not a UTF-8 text file: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise GridError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, GridError)
     return parse_grid(data, base=path.parent, source=str(path))
 
 

@@ -28,6 +28,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     OSError
         The folder cannot be made, or the write, flush or rename fails: its ``filename`` is
         ``path`` and its message says which (``errno`` as the system gave it, e.g. ENOSPC).
+        An ``OSError`` the block raises about another file passes unchanged.
 
     Examples
     --------
@@ -55,6 +56,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         os.replace(tmp_path, path)
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
+        if exc.filename not in (None, str(tmp_path), str(path)):
+            raise  # about another file (an input read in the block): not this write's
         raise _naming(exc, path, "could not write") from exc
     except BaseException:
         tmp_path.unlink(missing_ok=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from rotsim.constants import SPEED_OF_LIGHT
+from rotsim.tomlio import read_toml
 
 
 def as_scalar(x: Any) -> Array:
@@ -419,12 +419,7 @@ def load_config(path: str | Path, base: RadarConfig | None = None) -> RadarConfi
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a UTF-8 text file: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    data = read_toml(path, ConfigError)
     table = data.get("radar", data)
     if "radar" in data and len(data) > 1:
         others = ", ".join(f"[{k}]" for k in data if k != "radar")

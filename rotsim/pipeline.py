@@ -246,6 +246,7 @@ def process_setup_capture(
     extra: dict[str, Any] = {"capture": [str(p) for p in files], "setup": setup.source}
     lost: list[tuple[int, int]] = []  # the zero-filled spans (byte offset, length)
     report = None
+    on_disk: dca1000.ByteStream | None = None
     if packets:
         # numFrames gives the capture's size; without it (0: until stopped) a recording cut
         # inside a packet is zero-filled to the end of the frame the cut fell in
@@ -265,37 +266,43 @@ def process_setup_capture(
         on_disk = dca1000.ByteStream([Path(p) for p in files], sizes)  # bounded memory
         read = on_disk.read
         size = on_disk.size
-    whole, rem = divmod(size, fb)
-    if rem or whole == 0:
-        hint = ""
-        if not packets and size > HEADER_BYTES and _looks_like_packets(read(0, HEADER_BYTES)):
-            hint = "; it starts like a packet recording with DCA1000 headers: try --packets"
-        got = "the packets' data" if packets else "the capture"
-        raise dca1000.CaptureError(
-            f"{where}: {got} holds {size} bytes, not a whole number of frames ({what}): "
-            f"{whole} frames and {rem} bytes over{hint}"
-        )
-    if setup.frames is not None and whole != setup.frames:
-        raise dca1000.CaptureError(
-            f"{where}: the set-up's rlFrameCfg_t.numFrames is {setup.frames} but the capture "
-            f"holds {whole} frames ({what}): a capture cut short, or the wrong set-up"
-        )
-    n = whole if frames is None else frames
-    if n > whole:
-        raise dca1000.CaptureError(f"{where}: frames is {n}, but the capture holds {whole} frames")
-    if report is not None and report.missing_bytes:
-        # warned only once the capture is known to be read (an error is the one message)
-        warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
-    cfg = setup.radar_config(base, frames=n)
-    acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
-    chirp_ok = lost_chirps(lost, frames=n, chirps=setup.chirps, frame_nbytes=fb)
-    with _progress(n, progress, "process") as bar:
-        for start in range(0, n, chunk):
-            stop = min(start + chunk, n)
-            words = np.frombuffer(read(start * fb, stop * fb).tobytes(), dtype="<i2")
-            acc.add(start, decode_words(words, setup), chirp_ok[start:stop])
-            bar.update(stop - start)
-    return acc.finish(db=db, extra_attrs=extra)
+    try:
+        whole, rem = divmod(size, fb)
+        if rem or whole == 0:
+            hint = ""
+            if not packets and size > HEADER_BYTES and _looks_like_packets(read(0, HEADER_BYTES)):
+                hint = "; it starts like a packet recording with DCA1000 headers: try --packets"
+            got = "the packets' data" if packets else "the capture"
+            raise dca1000.CaptureError(
+                f"{where}: {got} holds {size} bytes, not a whole number of frames ({what}): "
+                f"{whole} frames and {rem} bytes over{hint}"
+            )
+        if setup.frames is not None and whole != setup.frames:
+            raise dca1000.CaptureError(
+                f"{where}: the set-up's rlFrameCfg_t.numFrames is {setup.frames} but the capture "
+                f"holds {whole} frames ({what}): a capture cut short, or the wrong set-up"
+            )
+        n = whole if frames is None else frames
+        if n > whole:
+            raise dca1000.CaptureError(
+                f"{where}: frames is {n}, but the capture holds {whole} frames"
+            )
+        if report is not None and report.missing_bytes:
+            # warned only once the capture is known to be read (an error is the one message)
+            warnings.warn(f"packet recording: {report}", DroppedPacketsWarning, stacklevel=2)
+        cfg = setup.radar_config(base, frames=n)
+        acc = maps.MapAccumulator(cfg, mode=mode, profiles=profiles)
+        chirp_ok = lost_chirps(lost, frames=n, chirps=setup.chirps, frame_nbytes=fb)
+        with _progress(n, progress, "process") as bar:
+            for start in range(0, n, chunk):
+                stop = min(start + chunk, n)
+                words = np.frombuffer(read(start * fb, stop * fb).tobytes(), dtype="<i2")
+                acc.add(start, decode_words(words, setup), chirp_ok[start:stop])
+                bar.update(stop - start)
+        return acc.finish(db=db, extra_attrs=extra)
+    finally:
+        if on_disk is not None:
+            on_disk.close()
 
 
 def lost_chirps(

@@ -40,7 +40,7 @@ from rotsim.site import (
 )
 from rotsim.site import replace as site_replace
 from rotsim.targets import KINDS, SWERLING, AbstractTarget
-from rotsim.tomlio import comment_lines, shortest_float, toml_value
+from rotsim.tomlio import comment_lines, read_toml, shortest_float, toml_value
 
 #: The keys of a ``[[target]]`` table, by kind.
 TARGET_KEYS = {
@@ -554,12 +554,7 @@ def load_scene(spec: str, *, radar: Radar | None = None, site: Site | None = Non
     path = Path(spec)
     if not path.is_file():
         raise SceneError(f"scene file {spec!r} does not exist (or use table2:<case>)")
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"{spec}: not a UTF-8 text file: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{spec}: not valid TOML: {exc}") from exc
+    data = read_toml(path, SceneError, str(spec))
     return parse_scene(data, source=spec, radar=radar, site=site)
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +36,7 @@ from rotsim.config import ConfigError, as_scalar, concrete_value
 from rotsim.echoes import RangeLaw
 from rotsim.presets import DEFAULT_SITE, SITE_NAMES, site_document
 from rotsim.signal import Clutter, Leakage, Radar, ThermalNoise, no_clutter
-from rotsim.tomlio import comment_lines, shortest_float, toml_value
+from rotsim.tomlio import comment_lines, read_toml, shortest_float, toml_value
 
 #: The numeric keys of a ``[site]`` table (besides ``name``, ``description``, ``preset`` and
 #: the ``clutter`` and ``provenance`` sub-tables).
@@ -410,12 +409,7 @@ def load_site(spec: str) -> Site:
         raise SiteError(
             f"site {spec!r} is neither a named site ({', '.join(SITE_NAMES)}) nor a file"
         )
-    try:
-        doc = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SiteError(f"{spec}: not a UTF-8 text file: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise SiteError(f"{spec}: not valid TOML: {exc}") from exc
+    doc = read_toml(path, SiteError, str(spec))
     unknown = sorted(set(doc) - {"site"})
     if unknown or "site" not in doc:
         raise SiteError(

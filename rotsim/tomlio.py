@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -104,3 +106,20 @@ def comment_lines(text: str) -> list[str]:
         "# " + re.sub(r"[\x00-\x08\x0a-\x1f\x7f]", lambda m: f"\\x{ord(m.group()):02x}", line)
         for line in text.splitlines()
     ]
+
+
+def read_toml(path: Path, error: type[ValueError], name: str | None = None) -> dict[str, Any]:
+    """The TOML document in file ``path``. A file that is not UTF-8 text or not TOML (nested
+    too deep for the parser too) is ``error`` whose message begins with ``name`` (default: the
+    path); an ``OSError`` from reading the file passes unchanged."""
+    where = str(path) if name is None else name
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{where}: not a UTF-8 text file: {exc}") from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{where}: not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise error(f"{where}: not valid TOML: arrays or tables nested too deep") from None

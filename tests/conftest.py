@@ -101,7 +101,8 @@ def pytest_terminal_summary(terminalreporter):
     if not rows:
         return
     rows.sort()
-    terminalreporter.section(f"properties: cases run ({settings.default.max_examples} per property)")
+    per = settings.default.max_examples
+    terminalreporter.section(f"properties: cases run (at most {per} per property)")
     width = max(len(r[0]) for r in rows)
     for nodeid, cases, bad, invalid in rows:
         terminalreporter.write_line(

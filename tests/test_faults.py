@@ -207,3 +207,14 @@ def test_a_write_the_kernel_refuses_leaves_no_partial_file(tmp_path):
     assert (kind, int(code), name) == ("OSError", errno.EFBIG, str(target))
     assert " ".join(message) == "could not write map.nc: File too large"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_error_about_another_file_is_not_told_as_the_writes(tmp_path):
+    from rotsim.atomic import atomic_path
+
+    missing = tmp_path / "input.csv"
+    with pytest.raises(FileNotFoundError) as info:
+        with atomic_path(tmp_path / "out.csv") as tmp:
+            tmp.write_text(missing.read_text())
+    assert info.value.filename == str(missing)  # the input's error, unchanged
+    assert list(tmp_path.iterdir()) == []

@@ -28,7 +28,7 @@ from hypothesis.extra import numpy as hnp
 from rotsim import config as cfgmod
 from rotsim.io import dca1000
 from rotsim.io.dca1000 import CaptureError, encode, open_capture, write_capture
-from rotsim.io.packets import HEADER_BYTES, read_packets
+from rotsim.io.packets import HEADER_BYTES, read_packets, write_packets
 from rotsim.io.setup import (
     CaptureSetup,
     decode_words,
@@ -654,8 +654,10 @@ def _model(rec: Recording) -> dict[str, Any] | None:
         copies[seq].append(body)
     if not rec.known_total and cut > HEADER_BYTES:
         seq, body = present[-1]
-        if seq == top and len(body) == max(len(b) for b in copies[seq]):
-            cut = 0  # a short last record: the final packet, for all the reader can tell
+        ends = (seq - 1) * pb + len(body)
+        on_frame = not rec.pad or ends % (rec.chirp_bytes * rec.chirps) == 0
+        if seq == top and len(body) == max(len(b) for b in copies[seq]) and on_frame:
+            cut = 0  # a short last record ending a frame: the final packet, as far as known
     kept = {}
     for seq, bodies in copies.items():
         longest = max(bodies, key=len)
@@ -876,7 +878,10 @@ def bad_inputs(draw: Any) -> tuple[str, int, int, dict[str, Any]]:
         "capture-cut": lambda: {"cut": draw(st.integers(1, n - 1))},
         "capture-noise": lambda: {"size": draw(st.integers(1, 3 * n).filter(lambda k: k != n))},
         "packets-flip": lambda: {"byte": draw(st.integers(0, 9)), "bit": draw(st.integers(0, 7))},
-        "packets-lost-and-cut": lambda: {"cut": draw(st.integers(1, 200))},
+        # cut on a packet boundary (768 - cut a multiple of 100) that is no frame boundary:
+        # nothing says a packet was cut, so the data are not whole frames (a cut inside a
+        # packet is zero-filled to the frame's end instead, and processed)
+        "packets-lost-and-cut": lambda: {"cut": 68 + 100 * draw(st.integers(0, 6))},
         "cf": lambda: {
             "key": draw(st.sampled_from(["lvdsMode", "dataFormatMode"])),
             "value": draw(st.sampled_from([0, 4, "1", None, [1]])),
@@ -902,7 +907,7 @@ BAD_CHIRP = {
     "accepted by read_setup; ConfigError from the pipeline, naming neither file nor field"
 )
 @example(case=("capture-cut", 4, 0, {"cut": 5})).via("the size error did not name the file")
-@example(case=("packets-lost-and-cut", 2, 0, {"cut": 7})).via(
+@example(case=("packets-lost-and-cut", 2, 0, {"cut": 168})).via(
     "DroppedPacketsWarning before the size error: a traceback (or two more lines)"
 )
 @given(case=bad_inputs())
@@ -948,7 +953,8 @@ def test_cli_bad_inputs_one_line_exit_2(
             capture.write_bytes(bytes(b))
             extra = ["--packets"]
         elif kind == "packets-lost-and-cut":
-            # numFrames 0 (until stopped), a packet lost and the data not whole frames
+            # numFrames 0 (until stopped), a packet lost and the data not whole frames (cut
+            # where a packet ends)
             doc["mmWaveDevices"][0]["rfConfig"]["rlFrameCfg_t"]["numFrames"] = 0
             setup_path.write_text(json.dumps(doc))
             short = raw[: -spoil["cut"]]
@@ -992,3 +998,23 @@ def test_real_adc_words_refuse_non_finite() -> None:
     setup = _setup(16, False, False, 2, (1, 1, 1, 4))
     with pytest.raises(ValueError, match="non-finite"):
         encode_words(np.full((1, 1, 1, 4), np.nan), setup)
+
+
+def test_a_cut_inside_the_last_packets_data_is_reported_with_frame_nbytes(tmp_path) -> None:
+    """Regression (found in review): without total_bytes, a recording cut inside its last
+    packet's data looked like a short final packet, so frame_nbytes never filled the cut
+    frame and the capture was refused as not whole frames. A capture is whole frames: a
+    last packet ending off a frame boundary was cut."""
+    data = np.arange(100, dtype=np.uint8)
+    path = write_packets(tmp_path / "rec.bin", data, packet_bytes=16)
+    raw = path.read_bytes()
+    path.write_bytes(raw[: 3 * (HEADER_BYTES + 16) + HEADER_BYTES + 5])  # 5 bytes into packet 4
+    stream, report = read_packets(path, packet_bytes=16, frame_nbytes=40)
+    assert stream.size == 80  # the frame the cut fell in, filled to its end
+    np.testing.assert_array_equal(stream[:53], data[:53])
+    assert report.gaps == [(53, 27)] and not stream[53:].any()
+    assert report.truncated_bytes > 0
+    # a last packet that ends a frame is the capture's final one, as far as can be told
+    path.write_bytes(raw[: 5 * (HEADER_BYTES + 16)])  # 80 bytes: two whole frames
+    stream, report = read_packets(path, packet_bytes=16, frame_nbytes=40)
+    assert stream.size == 80 and report.gaps == [] and report.truncated_bytes == 0

@@ -813,3 +813,24 @@ def test_a_bad_file_on_the_command_line_exits_2_with_one_line(
     assert str(bad) in err, err
     assert not out.exists()  # nothing written
     assert not compiles, compiles  # failed while reading, before any program was compiled
+
+
+def test_a_file_nested_too_deep_is_the_readers_error(tmp_path):
+    """Regression (found in review): tomllib raises RecursionError on 1,000 nested arrays, a
+    2 KB file, and it escaped all four readers (and the command line as a traceback)."""
+    from experiments.sweep import GridError, load_grid
+    from rotsim.config import ConfigError, load_config
+    from rotsim.scene import SceneError, load_scene
+    from rotsim.site import SiteError, load_site
+
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 1000 + "]" * 1000 + "\n")
+    readers = [
+        (load_scene, SceneError),
+        (load_site, SiteError),
+        (load_config, ConfigError),
+        (load_grid, GridError),
+    ]
+    for read, error in readers:
+        with pytest.raises(error, match=r"deep\.toml: not valid TOML: .*nested too deep"):
+            read(str(path))

@@ -561,7 +561,7 @@ class Capture:
 
 
 class ByteStream:
-    """Files read as one byte stream, a span at a time, by positional reads.
+    """Files read as one byte stream, a span at a time, each span read into a new array.
 
     Each read copies its span into a new array, and nothing else stays in the process: a memory
     map would keep every page it has read mapped (and counted in the process's resident
@@ -586,13 +586,13 @@ class ByteStream:
     """
 
     def __init__(self, paths: Sequence[Path], sizes: Sequence[int]) -> None:
+        self._files: dict[int, Any] = {}  # part -> its open file, opened on first read
         if len(paths) != len(sizes):
             raise ValueError(f"{len(paths)} paths but {len(sizes)} sizes")
         self.paths = tuple(Path(p) for p in paths)
         self.sizes = tuple(int(n) for n in sizes)
         self.size = sum(self.sizes)
         self._starts = [sum(self.sizes[:k]) for k in range(len(self.sizes))]
-        self._files: dict[int, Any] = {}
 
     def read(self, lo: int, hi: int) -> NDArray[np.uint8]:
         """Bytes ``[lo, hi)`` of the stream (``0 <= lo <= hi <= size``)."""
@@ -627,6 +627,12 @@ class ByteStream:
         for fh in self._files.values():
             fh.close()
         self._files.clear()
+
+    def __enter__(self) -> ByteStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __del__(self) -> None:
         self.close()

@@ -153,9 +153,10 @@ def read_packets(
         (short) packet may be anywhere in the recording. Without it the stream ends at the
         last packet received.
     frame_nbytes : int, optional
-        Without ``total_bytes``: when the recording ends inside a packet, the stream is
-        zero-filled up to a whole number of these (the frame the cut fell in) and the fill is
-        reported as lost.
+        Without ``total_bytes``: when the recording ends inside a packet (a header cut short,
+        or a short last packet whose data end off a frame boundary, since a capture is whole
+        frames), the stream is zero-filled up to a whole number of these (the frame the cut
+        fell in) and the fill is reported as lost.
 
     Returns
     -------
@@ -256,8 +257,10 @@ def read_packets(
     if total is None and cut > HEADER_BYTES:
         # the last record is short: the capture's final packet, unless a later packet or a
         # longer copy of it arrived (then it was cut)
+        # (or, with frame_nbytes, its end is no frame boundary: a capture is whole frames)
         seq, off, n = records[-1]
-        if seq == top and n == max(m for _, m in copies[seq]):
+        whole = unit is None or ((seq - 1) * pb + n) % unit == 0
+        if seq == top and n == max(m for _, m in copies[seq]) and whole:
             cut = 0
     duplicates = conflicts = 0
     placed: dict[int, tuple[int, int]] = {}  # sequence -> (offset, length) of the copy kept

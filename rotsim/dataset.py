@@ -34,8 +34,8 @@ Map files
 :func:`load_map` raises :class:`MapFileError` (a ``ValueError``) for a file that is not
 readable NetCDF (random bytes, a truncated or damaged file) or not a valid map: the message
 names the file and the variable, coordinate or attribute, and what was expected (dims, dtype,
-finite strictly monotonic axes, ``mode`` of :data:`MODES`, ``quantity`` of
-:data:`QUANTITIES`, ``db`` 0 or 1, ``config`` a JSON object).
+finite strictly monotonic axes, ``mode`` one of ``MODES``, ``quantity`` one
+of ``QUANTITIES``, ``db`` 0 or 1, ``config`` a JSON object).
 """
 
 from __future__ import annotations

@@ -227,7 +227,8 @@ def process_setup_capture(
         A capture file does not exist.
     rotsim.io.dca1000.CaptureError
         No files; a size that is not a whole number of frames or not ``numFrames`` of them;
-        ``frames`` larger than the capture; a packet recording :func:`read_packets` rejects.
+        ``frames`` larger than the capture; a packet recording
+        :func:`rotsim.io.packets.read_packets` rejects.
         The message names the file(s).
     """
     files = [paths] if isinstance(paths, str | os.PathLike) else list(paths)

@@ -232,8 +232,11 @@ def test_same_seed_same_table_for_any_worker_count(tmp_path):
     assert a["table3"] == b["table3"]
     for name in ("targets.csv", "cases.csv", "detections.csv"):
         assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
-    run(tmp_path / "c", seed=1, **opts)
-    assert (tmp_path / "c" / "cases.csv").read_text() != (tmp_path / "a" / "cases.csv").read_text()
+    # another seed, another table (one case is enough to show it)
+    run(tmp_path / "c", seed=1, **{**opts, "cases": ["e"]})
+    e = [pd.read_csv(tmp_path / k / "targets.csv").query("case == 'e'") for k in "ac"]
+    e = [t.reset_index(drop=True) for t in e]
+    assert len(e[0]) == len(e[1]) and not e[0].equals(e[1])
 
 
 def test_background_is_refused_for_the_morphological_method(tmp_path):

@@ -243,7 +243,7 @@ def process_setup_capture(
         f"chirps {setup.chirps} x rx {setup.rx} x samples {setup.samples} x "
         f"{4 if setup.complex_adc else 2} bytes = {fb} bytes per frame"
     )
-    where = str(files[0]) if len(files) == 1 else f"{len(files)} files {files[0]} ... {files[-1]}"
+    where = dca1000.describe_files([Path(p) for p in files])
     extra: dict[str, Any] = {"capture": [str(p) for p in files], "setup": setup.source}
     lost: list[tuple[int, int]] = []  # the zero-filled spans (byte offset, length)
     report = None

@@ -47,8 +47,11 @@ __all__ = [
     "CaptureError",
     "Layout",
     "as_words",
+    "check_positive_int",
+    "describe_files",
     "decode",
     "encode",
+    "file_size",
     "frame_nbytes",
     "open_capture",
     "quantise",
@@ -74,12 +77,21 @@ class CaptureError(ValueError):
 # validation helpers
 
 
-def _check_positive_int(name: str, value: Any) -> int:
+def check_positive_int(name: str, value: Any) -> int:
+    """``value`` as an int, or a :class:`CaptureError` naming ``name`` unless it is a positive
+    integer (a bool is not one)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise CaptureError(f"{name} must be a positive integer, got {value!r}")
     if value <= 0:
         raise CaptureError(f"{name} must be a positive integer, got {int(value)}")
     return int(value)
+
+
+def describe_files(paths: Sequence[Path]) -> str:
+    """How messages name a capture: its file, or the count and the first and last parts."""
+    if len(paths) == 1:
+        return str(paths[0])
+    return f"{len(paths)} files {paths[0]} ... {paths[-1]}"
 
 
 def _check_layout(layout: Any) -> Layout:
@@ -91,9 +103,9 @@ def _check_layout(layout: Any) -> Layout:
 
 
 def _check_dims(*, samples: Any, chirps: Any, rx: Any, layout: Any) -> tuple[int, int, int, Layout]:
-    s = _check_positive_int("samples", samples)
-    c = _check_positive_int("chirps", chirps)
-    r = _check_positive_int("rx", rx)
+    s = check_positive_int("samples", samples)
+    c = check_positive_int("chirps", chirps)
+    r = check_positive_int("rx", rx)
     lay = _check_layout(layout)
     if lay == "2lane" and s % 2:
         raise CaptureError(
@@ -126,9 +138,9 @@ def frame_nbytes(*, samples: int, chirps: int, rx: int) -> int:
     >>> frame_nbytes(samples=256, chirps=128, rx=4)
     524288
     """
-    s = _check_positive_int("samples", samples)
-    c = _check_positive_int("chirps", chirps)
-    r = _check_positive_int("rx", rx)
+    s = check_positive_int("samples", samples)
+    c = check_positive_int("chirps", chirps)
+    r = check_positive_int("rx", rx)
     return s * c * r * 2 * _WORD_NBYTES
 
 
@@ -553,7 +565,7 @@ class Capture:
         >>> [(start, block.shape[0]) for start, block in cap.chunks(2)]
         [(0, 2), (2, 2), (4, 1)]
         """
-        n = _check_positive_int("frames_per_chunk", frames_per_chunk)
+        n = check_positive_int("frames_per_chunk", frames_per_chunk)
         if self._closed:
             raise ValueError("capture is closed")
         for start in range(0, self.frames, n):
@@ -699,7 +711,7 @@ def open_capture(
     """
     s, c, r, lay = _check_dims(samples=samples, chirps=chirps, rx=rx, layout=layout)
     if frames is not None:
-        frames = _check_positive_int("frames", frames)
+        frames = check_positive_int("frames", frames)
     if isinstance(path, str | os.PathLike):
         paths = [Path(path)]
     else:
@@ -716,7 +728,7 @@ def open_capture(
                 f"of {fb} bytes each"
             )
     total = sum(sizes)
-    where = str(paths[0]) if len(paths) == 1 else f"{len(paths)} files {paths[0]} ... {paths[-1]}"
+    where = describe_files(paths)
     whole, rem = divmod(total, fb)
     if rem:
         # a partial frame means wrong sizes or a cut capture: never read past it silently

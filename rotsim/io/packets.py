@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from rotsim.io.dca1000 import CaptureError, file_size
+from rotsim.io.dca1000 import CaptureError, check_positive_int, describe_files, file_size
 
 __all__ = [
     "HEADER_BYTES",
@@ -111,18 +111,6 @@ class PacketReport:
         return text
 
 
-def _positive(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-        raise CaptureError(f"{name} is {value!r}, expected a positive integer")
-    return int(value)
-
-
-def _names(files: Sequence[Path]) -> str:
-    if len(files) == 1:
-        return str(files[0])
-    return f"{len(files)} files {files[0]} ... {files[-1]}"
-
-
 def _at(files: Sequence[Path], sizes: Sequence[int], pos: int) -> str:
     """Offset ``pos`` of the concatenated recording as file and offset in it."""
     for p, n in zip(files, sizes, strict=True):
@@ -185,9 +173,9 @@ def read_packets(
     >>> stream[14:18].tolist()
     [14, 15, 0, 0]
     """
-    pb = _positive("packet_bytes", packet_bytes)
-    total = None if total_bytes is None else _positive("total_bytes", total_bytes)
-    unit = None if frame_nbytes is None else _positive("frame_nbytes", frame_nbytes)
+    pb = check_positive_int("packet_bytes", packet_bytes)
+    total = None if total_bytes is None else check_positive_int("total_bytes", total_bytes)
+    unit = None if frame_nbytes is None else check_positive_int("frame_nbytes", frame_nbytes)
     files = [Path(paths)] if isinstance(paths, str | os.PathLike) else [Path(p) for p in paths]
     if not files:
         raise CaptureError("no packet recording given (empty list of paths)")
@@ -197,7 +185,7 @@ def read_packets(
     sizes = [len(b) for b in parts]
     raw = b"".join(parts)
     del parts  # the recording is held once
-    where = _names(files)
+    where = describe_files(files)
     if not raw:
         raise CaptureError(f"packet recording {where} is empty (0 bytes)")
     final_seq = None if total is None else -(-total // pb)

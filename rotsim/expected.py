@@ -492,8 +492,15 @@ def map_leakage_power(
 
 
 def leakage_peak(radar: Radar) -> Array:
-    """Largest ``|FFT|`` of the leakage tone over the bins: the authors' per-chirp maximum."""
-    return jnp.sqrt(jnp.max(leakage_power(radar, "rect")))
+    """The authors' per-chirp maximum of ``|FFT|``: the leakage tone's largest bin, or, where
+    the noise stands over it (a radar without leakage), the expected largest of the noise's
+    bins (the largest of n exponential powers has mean H_n times theirs), so that a map
+    without leakage is normalised by its noise, as the authors' script does, not by zero."""
+    cfg = radar.config
+    n = cfg.samples
+    harmonic = float(np.sum(1.0 / np.arange(1, n + 1)))
+    noise = n * jnp.max(noise_floor(radar)) * harmonic  # rect window: sum w^2 = n
+    return jnp.sqrt(jnp.maximum(jnp.max(leakage_power(radar, "rect")), noise))
 
 
 class MapConstants(eqx.Module):

@@ -113,3 +113,27 @@ def test_detection_bad_input_is_named():
         crb.detection_probability([-1.0, 2.0])
     with pytest.raises(ValueError, match="rx is 0"):
         crb.deflection(Radar(config=CFG), [], rx=0)
+
+
+def test_the_reference_maps_peak_without_leakage_is_the_noise_s_largest_bin():
+    """The authors' per-chirp maximum of ``|FFT|`` (``expected.leakage_peak``): the leakage
+    tone's largest bin where it stands over the noise; without leakage, the mean largest of the
+    n noise bins, n x floor x H_n (the largest of n exponential powers has mean H_n times
+    theirs; checked on 4000 seeded chirps), so that a map without leakage has a finite
+    normalisation and its targets a finite deflection."""
+    from rotsim.signal import Leakage
+
+    n = CFG.samples
+    harmonic = np.sum(1.0 / np.arange(1, n + 1))
+    leaky = Radar(config=CFG)
+    quiet = Radar(config=CFG, leakage=Leakage(power_dbm=-np.inf))
+    tone = np.max(np.asarray(expected.leakage_power(leaky, "rect")))
+    assert float(expected.leakage_peak(leaky)) ** 2 == pytest.approx(tone, rel=1e-5)
+    floor = float(np.max(np.asarray(expected.noise_floor(quiet))))
+    assert float(expected.leakage_peak(quiet)) ** 2 == pytest.approx(n * floor * harmonic, rel=1e-5)
+    rng = np.random.default_rng(3)
+    z = (rng.standard_normal((4000, n)) + 1j * rng.standard_normal((4000, n))) / np.sqrt(2.0)
+    peaks = np.max(np.abs(np.fft.fft(z, axis=1)) ** 2, axis=1) / n  # unit power per sample
+    assert abs(peaks.mean() - harmonic) < 4 * peaks.std() / np.sqrt(len(peaks))
+    got = crb.deflection(quiet, [expected.scatterers(CFG, expected.MapTargets(8.1, 12.0, -5.0))])
+    assert np.isfinite(got[0]) and got[0] > 0

@@ -6,6 +6,7 @@ colour bar, written atomically. The morphological estimator reads such renders, 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -21,6 +22,61 @@ from rotsim.io.figure import colormap_table
 # The authors' figures: MATLAB's default figure of 560 x 420 px at 96 dpi, saved by ``saveas``.
 FIGSIZE_IN = (5.833, 4.375)
 DPI = 96
+# The plot box's place in the figure, as fractions (left, bottom, width, height): MATLAB's
+# default axes with a colour bar outside to the east, as measured on the group's own figure
+# (shared/data/awr1843-rotating/case_a_heatm.jpg, 884 x 525 px: the box starts at column
+# 107.5 and spans 626 x 428 px), so that a render's box has the authors' pixels per metre
+# and per degree at their figure's size.
+BOX = (107.5 / 884, 0.11, 626 / 884, 428 / 525)
+COLORBAR = (BOX[0] + BOX[2] + 0.035, BOX[1], 0.03, BOX[3])
+
+
+@dataclasses.dataclass(frozen=True)
+class FigureStyle:
+    """How a site's maps are drawn as the authors' figures (:func:`render_figure`).
+
+    Attributes
+    ----------
+    width_px, height_px
+        The figure's size in pixels (the plot box is :data:`BOX` of it).
+    dpi
+        Its resolution (MATLAB's screen: 96).
+    colormap
+        ``"parula"``: MATLAB's default colour map, the one the authors' figures show.
+    clim
+        ``"data"``: the colour limits are the finite data's range, as ``imagesc`` chooses.
+
+    Examples
+    --------
+    >>> s = FigureStyle(width_px=884, height_px=525)
+    >>> s.figsize_in
+    (9.208333333333334, 5.46875)
+    """
+
+    width_px: int = 560
+    height_px: int = 420
+    dpi: int = DPI
+    colormap: str = "parula"
+    clim: str = "data"
+
+    def __post_init__(self) -> None:
+        for name in ("width_px", "height_px", "dpi"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= 8192:
+                raise ValueError(f"figure {name} = {v!r}: expected an integer in 16..8192")
+        if self.colormap not in COLORMAPS:
+            raise ValueError(f"figure colormap {self.colormap!r}: expected one of {COLORMAPS}")
+        if self.clim not in CLIMS:
+            raise ValueError(f"figure clim {self.clim!r}: expected one of {CLIMS}")
+
+    @property
+    def figsize_in(self) -> tuple[float, float]:
+        return (self.width_px / self.dpi, self.height_px / self.dpi)
+
+
+#: The colour maps and colour-limit rules a :class:`FigureStyle` takes.
+COLORMAPS = ("parula",)
+CLIMS = ("data",)
 
 
 def parula() -> ListedColormap:
@@ -76,7 +132,7 @@ def render_figure(
     # a Figure of its own, outside pyplot: no backend is chosen or changed, so a notebook's
     # inline figures stay as they are, and nothing is left open
     fig = Figure(figsize=figsize, dpi=dpi)
-    ax = fig.subplots()
+    ax = fig.add_axes(BOX)
     # -inf (MATLAB's mag2db(0)) shows as the lowest colour, as imagesc does
     shown = np.where(np.isfinite(values), values, clim[0])
     im = ax.imshow(
@@ -88,7 +144,7 @@ def render_figure(
         aspect="auto",
         interpolation="nearest",
     )
-    fig.colorbar(im, ax=ax)
+    fig.colorbar(im, cax=fig.add_axes(COLORBAR))
     ax.set_xlabel("Range (m)")
     ax.set_ylabel("angle (degree)")
     if title:

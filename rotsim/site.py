@@ -35,6 +35,7 @@ from rotsim.beam import GaussianBeam
 from rotsim.config import ConfigError, as_scalar, concrete_value
 from rotsim.echoes import RangeLaw
 from rotsim.presets import DEFAULT_SITE, SITE_NAMES, site_document
+from rotsim.render import FigureStyle
 from rotsim.signal import Clutter, Leakage, Radar, ThermalNoise, no_clutter
 from rotsim.tomlio import comment_lines, read_toml, shortest_float, toml_value
 
@@ -51,6 +52,8 @@ SITE_KEYS = (
     "person_sway_m",
     "leakage_dbm",
 )
+#: The keys of a ``[site.render]`` table: :class:`rotsim.render.FigureStyle`'s.
+RENDER_KEYS = tuple(f.name for f in dataclasses.fields(FigureStyle))
 #: The keys of a ``[site.clutter]`` table: ``enabled`` and :class:`rotsim.signal.Clutter`'s.
 CLUTTER_KEYS = ("enabled", *(f.name for f in dataclasses.fields(Clutter)))
 _TEXT_KEYS = ("name", "description", "preset")
@@ -113,6 +116,9 @@ class Site(eqx.Module):
         -inf: none).
     clutter : Clutter
         Ground clutter and bright static returns.
+    render : rotsim.render.FigureStyle (static)
+        How the site's maps are drawn as the authors' figures (size, colour map and limits):
+        what the paper's method reads.
     description : str (static)
     provenance : tuple of (key, text) (static)
         What each value was fitted to or cited from.
@@ -129,6 +135,7 @@ class Site(eqx.Module):
     person_sway_m: Float[Array, ""] = eqx.field(converter=as_scalar)
     leakage_dbm: Float[Array, ""] = eqx.field(converter=as_scalar)
     clutter: Clutter
+    render: FigureStyle = eqx.field(static=True, default=FigureStyle())
     description: str = eqx.field(static=True, default="")
     provenance: tuple[tuple[str, str], ...] = eqx.field(static=True, default=())
 
@@ -292,6 +299,34 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
         raise SiteError(f"{where}: {exc}") from exc
 
 
+def render_from_table(table: Any, base: FigureStyle, *, where: str) -> FigureStyle:
+    """The figure style of a ``[site.render]`` table over ``base``: ``width_px``,
+    ``height_px`` and ``dpi`` (integers), ``colormap`` and ``clim`` (the rules
+    :data:`rotsim.render.COLORMAPS` and :data:`rotsim.render.CLIMS` name).
+
+    Raises
+    ------
+    SiteError
+        For a value that is not a table, an unknown key or a bad value, naming ``where``.
+
+    Examples
+    --------
+    >>> render_from_table({"width_px": 884, "height_px": 525}, FigureStyle(), where="r").dpi
+    96
+    """
+    if not isinstance(table, dict):
+        raise SiteError(f"{where} must be a table; got {table!r}")
+    for key in table:
+        if key not in RENDER_KEYS:
+            raise SiteError(
+                f"{where}: unknown key {key!r}: expected one of {', '.join(RENDER_KEYS)}"
+            )
+    try:
+        return dataclasses.replace(base, **table)
+    except ValueError as exc:
+        raise SiteError(f"{where}: {exc}") from exc
+
+
 def site_from_table(table: Any, *, where: str = "[site]", base: Site | None = None) -> Site:
     """A :class:`Site` from a ``[site]`` table: ``preset`` (or ``base``, else the default
     site) overridden by the table's keys. A provenance of ``""`` is none (the key's
@@ -310,7 +345,7 @@ def site_from_table(table: Any, *, where: str = "[site]", base: Site | None = No
     """
     if not isinstance(table, dict):
         raise SiteError(f"{where} must be a table; got {table!r}")
-    allowed = (*_TEXT_KEYS, *SITE_KEYS, "clutter", "provenance")
+    allowed = (*_TEXT_KEYS, *SITE_KEYS, "clutter", "render", "provenance")
     for key in table:
         if key not in allowed:
             raise SiteError(f"{where}: unknown key {key!r}: expected one of {', '.join(allowed)}")
@@ -347,11 +382,11 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
         for key, text in given.items():
             if not isinstance(text, str):
                 raise SiteError(f"{where}.provenance: {key} must be a string; got {text!r}")
-        unknown = sorted(set(given) - {*SITE_KEYS, "clutter"})
+        unknown = sorted(set(given) - {*SITE_KEYS, "clutter", "render"})
         if unknown:
             raise SiteError(
                 f"{where}.provenance: unknown key {unknown[0]!r}: expected one of "
-                f"{', '.join((*SITE_KEYS, 'clutter'))}"
+                f"{', '.join((*SITE_KEYS, 'clutter', 'render'))}"
             )
         prov.update(given)
     overridden = [k for k in SITE_KEYS if k in table and k not in table.get("provenance", {})]
@@ -365,12 +400,16 @@ def _build(table: dict[str, Any], where: str, base: Site | None) -> Site:
     clutter = base_clutter
     if "clutter" in table:
         clutter = clutter_from_table(table["clutter"], base_clutter, where=f"{where}.clutter")
+    render = base.render if base is not None else FigureStyle()
+    if "render" in table:
+        render = render_from_table(table["render"], render, where=f"{where}.render")
     name = table.get("name", base.name if base is not None else "site")
     description = table.get("description", base.description if base is not None else "")
     try:
         return Site(
             name=name,
             clutter=clutter,
+            render=render,
             description=description,
             provenance=tuple(sorted(prov.items())),
             **values,
@@ -437,8 +476,9 @@ def site_dict(site: Site) -> dict[str, Any]:
             for f in dataclasses.fields(Clutter)
             for v in [getattr(c, f.name)]
         }
+    out["render"] = dataclasses.asdict(site.render)
     given = dict(site.provenance)
-    out["provenance"] = {k: given.get(k, "") for k in (*SITE_KEYS, "clutter")}
+    out["provenance"] = {k: given.get(k, "") for k in (*SITE_KEYS, "clutter", "render")}
     return out
 
 
@@ -458,7 +498,7 @@ def site_lines(site: Site) -> list[str]:
     d = site_dict(site)
     lines = ["[site]"]
     lines += [f"{k} = {toml_value(v)}" for k, v in d.items() if not isinstance(v, dict)]
-    for sub in ("clutter", "provenance"):
+    for sub in ("clutter", "render", "provenance"):
         if sub in d:
             lines += ["", f"[site.{sub}]"]
             lines += [f"{k} = {toml_value(v)}" for k, v in d[sub].items()]

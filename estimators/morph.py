@@ -60,10 +60,12 @@ __all__ = [
     "vote",
 ]
 
-#: Assumed plot box of the authors' figures: (rows, columns) in px (MATLAB default figure).
-ASSUMED_BOX_PX = (343, 434)
-#: Assumed axes of that box: (range span in m, angle span in deg).
-ASSUMED_EXTENT = (27.0, 180.0)
+#: The plot box of the authors' figures, (rows, columns) in px: the group's own figure of its
+#: rotating radar (shared/data/awr1843-rotating/case_a_heatm.jpg, a MATLAB figure of 884 x 525
+#: px with a colour bar), the only one of theirs at hand at its size.
+ASSUMED_BOX_PX = (428, 626)
+#: The axes of that box: (range span in m, angle span in deg).
+ASSUMED_EXTENT = (26.1, 180.0)
 PAPER_PX_PER_M = ASSUMED_BOX_PX[1] / ASSUMED_EXTENT[0]
 PAPER_PX_PER_DEG = ASSUMED_BOX_PX[0] / ASSUMED_EXTENT[1]
 
@@ -135,7 +137,7 @@ class MorphParams:
     --------
     >>> p = MorphParams()
     >>> round(p.closing_m, 3), round(p.closing_deg, 2), round(p.line_width_m, 2)
-    (0.622, 5.25, 2.86)
+    (0.417, 4.21, 1.92)
     >>> p.to_pixels(px_per_m=PAPER_PX_PER_M, px_per_deg=PAPER_PX_PER_DEG).min_area_px
     150.0
     """

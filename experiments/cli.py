@@ -50,10 +50,11 @@ def _positive(text: str) -> int:
 # rotsim.maps.PROCESSINGS and rotsim.presets.SITE_NAMES, written out so that the parser is
 # built without importing JAX (tests/test_cli.py checks they agree)
 PROCESSINGS = ("reference", "calibrated", "magnitude", "awr1843")
-SITE_NAMES = ("awr1843-figure", "table1", "receiver")
+SITE_NAMES = ("awr1843-figure", "table1", "paper", "receiver")
 SITE_HELP = (
-    f"the site: {', '.join(SITE_NAMES)} (default awr1843-figure) or a site TOML file "
-    "(rotsim calibrate writes one); a scene's own [site] table wins"
+    f"the site: {', '.join(SITE_NAMES)} (default paper for table2:<case> and table3, "
+    "awr1843-figure for a scene file) or a site TOML file (rotsim calibrate writes one); a "
+    "scene's own [site] table wins"
 )
 
 
@@ -193,7 +194,14 @@ def _parser() -> argparse.ArgumentParser:
         help="renders (default for morph) or numeric maps (default, and required, otherwise)",
     )
     t.add_argument("--cases", nargs="+", help="Table 2 cases (default: all 29)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0, help="the (first) seed (default 0)")
+    t.add_argument(
+        "--seeds",
+        type=_positive,
+        default=1,
+        help="run N seeds from --seed in one command: each seed's table in DIR/seed<S>/, "
+        "their mean and spread beside the paper's in DIR (default 1)",
+    )
     t.add_argument("--frames", type=_positive, help="frames per sweep (default 800)")
     t.add_argument(
         "--text-car",
@@ -341,6 +349,7 @@ def _table3(args: argparse.Namespace) -> int:
         leakage=args.leakage or "default",
         match=args.match,
         site=args.site,
+        seeds=args.seeds,
     )
     if args.report is not None:
         from experiments.report import write_table3_report

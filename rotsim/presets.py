@@ -13,8 +13,11 @@ from typing import Any
 
 #: The site every simulation uses unless told otherwise.
 DEFAULT_SITE = "awr1843-figure"
+#: The site of the paper's own campaign: Table 2's scenes (``table2:<case>``, ``rotsim
+#: table3``) stand on it unless told otherwise.
+PAPER_SITE = "paper"
 #: The named sites shipped with rotsim.
-SITE_NAMES = ("awr1843-figure", "table1", "receiver")
+SITE_NAMES = ("awr1843-figure", "table1", "paper", "receiver")
 
 
 @functools.cache

@@ -25,7 +25,7 @@ import numpy as np
 from rotsim import config as cfgmod
 from rotsim.beam import GaussianBeam, default_beam
 from rotsim.config import ConfigError
-from rotsim.presets import DEFAULT_SITE
+from rotsim.presets import DEFAULT_SITE, PAPER_SITE
 from rotsim.signal import Clutter, Leakage, Radar
 from rotsim.site import CLUTTER_KEYS as SITE_CLUTTER_KEYS
 from rotsim.site import (
@@ -537,7 +537,8 @@ def parse_scene(
 
 def load_scene(spec: str, *, radar: Radar | None = None, site: Site | None = None) -> Scene:
     """``table2:<case>`` or a path to a scene TOML file; ``site``: the site unless the file
-    names its own (:func:`parse_scene`).
+    names its own (:func:`parse_scene`). A Table 2 case without a site or radar stands on the
+    paper's site (:data:`rotsim.presets.PAPER_SITE`), a file on the default site.
 
     Raises
     ------
@@ -550,6 +551,8 @@ def load_scene(spec: str, *, radar: Radar | None = None, site: Site | None = Non
         cases = table2()
         if case not in cases:
             raise SceneError(f"unknown Table 2 case {case!r}: expected one of {', '.join(cases)}")
+        if site is None and radar is None:
+            site = preset(PAPER_SITE)
         return parse_scene({"target": cases[case]}, source=spec, radar=radar, site=site)
     path = Path(spec)
     if not path.is_file():

@@ -267,10 +267,11 @@ def test_paper_pixel_sizes_at_the_assumed_scale():
     p = morph.MorphParams()
     px = p.to_pixels(px_per_m=morph.PAPER_PX_PER_M, px_per_deg=morph.PAPER_PX_PER_DEG)
     assert px == morph.PixelParams()  # 1.1 px blur, 10x10 ellipse, 150 px^2, 46 px, aspect 1
-    assert p.closing_m == pytest.approx(10 * 27 / 434)
-    assert p.closing_deg == pytest.approx(10 * 180 / 343)
-    assert p.min_area_m_deg == pytest.approx(150 * 27 / 434 * 180 / 343)
-    assert p.line_width_m == pytest.approx(46 * 27 / 434)
+    # the group's figure: 626 px over 26.1 m, 428 px over 180 deg
+    assert p.closing_m == pytest.approx(10 * 26.1 / 626)
+    assert p.closing_deg == pytest.approx(10 * 180 / 428)
+    assert p.min_area_m_deg == pytest.approx(150 * 26.1 / 626 * 180 / 428)
+    assert p.line_width_m == pytest.approx(46 * 26.1 / 626)
     double = p.to_pixels(px_per_m=2 * morph.PAPER_PX_PER_M, px_per_deg=morph.PAPER_PX_PER_DEG)
     assert double.closing_px == (10.0, 20.0) and double.min_area_px == 300.0
     assert double.line_width_px == 92.0 and double.line_aspect == 2.0

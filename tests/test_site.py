@@ -13,7 +13,15 @@ from rotsim import maps
 from rotsim.echoes import RangeLaw, range_law_gain
 from rotsim.presets import DEFAULT_SITE, SITE_NAMES
 from rotsim.scene import SceneError, load_scene, parse_scene, truth_toml
-from rotsim.site import SiteError, apply_site, load_site, preset, site_dict, site_toml
+from rotsim.site import (
+    SITE_KEYS,
+    SiteError,
+    apply_site,
+    load_site,
+    preset,
+    site_dict,
+    site_toml,
+)
 
 
 @pytest.mark.parametrize("name", SITE_NAMES)
@@ -69,6 +77,11 @@ def test_a_scene_site_table_overrides_its_preset_and_the_radar_tables_win():
         ({"clutter": {"sigma": -20.0}}, "unknown key 'sigma'"),
         ({"clutter": {"enabled": False, "bright": 3}}, "takes no other key"),
         ({"provenance": {"colour": "x"}}, "unknown key 'colour'"),
+        ({"render": {"size": 3}}, "unknown key 'size'"),
+        ({"render": {"width_px": 10}}, "width_px = 10: expected an integer in 16..8192"),
+        ({"render": {"dpi": 9.6e1}}, "dpi = 96.0: expected an integer"),
+        ({"render": {"clim": "auto"}}, "clim 'auto': expected one of"),
+        ({"render": "big"}, "render must be a table"),
     ],
 )
 def test_a_bad_site_table_is_an_error_naming_the_key(table, message):
@@ -281,3 +294,30 @@ def test_the_default_site_holds_the_frozen_fits_of_its_floor_and_beam():
     site = preset("awr1843-figure")
     assert float(site.excess_db) == pytest.approx(frozen("floor_fit.json")["excess_db"])
     assert float(site.hpbw_az_deg) == pytest.approx(frozen("beam_fit.json")["hpbw_deg"])
+
+
+def test_the_paper_site_is_table1_with_the_group_figure_s_ground_and_one_set_value():
+    """The paper's site departs from Table 1's in the values the group's own figure measured
+    (ground, range law, persons, render) and in one value set from a statistic of the paper
+    (the floor); each departure names its evidence."""
+    paper, table1 = preset("paper"), preset("table1")
+    same = ("hpbw_az_deg", "hpbw_el_deg", "reference_range_m", "start_offset_deg")
+    for key in same:
+        assert float(getattr(paper, key)) == float(getattr(table1, key)), key
+    changed = [k for k in SITE_KEYS if float(getattr(paper, k)) != float(getattr(table1, k))]
+    assert set(changed) == {
+        "excess_db",
+        "range_exponent",
+        "person_depth_m",
+        "person_sway_m",
+        "leakage_dbm",
+    }
+    assert "share detected" in paper.source("excess_db")  # the one value set from the paper
+    for key in ("range_exponent", "person_depth_m", "person_sway_m", "leakage_dbm"):
+        assert "group's figure" in paper.source(key), key
+    assert int(paper.clutter.bright) == 0 and not np.isfinite(float(paper.clutter.sigma0_db))
+    assert (paper.render.width_px, paper.render.height_px) == (884, 525)
+    assert "case_a_heatm.jpg" in paper.source("render")
+    # Table 2's cases stand on it unless told otherwise; a scene file on the default site
+    assert load_scene("table2:e").site.name == "paper"
+    assert load_scene("table2:e", site=preset("table1")).site.name == "table1"

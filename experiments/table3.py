@@ -33,8 +33,8 @@ from rotsim import jaxcache, maps, signal
 from rotsim.atomic import atomic_path, write_text
 from rotsim.glint import PERSON, Spread
 from rotsim.pipeline import truth
-from rotsim.presets import DEFAULT_SITE
-from rotsim.render import plot_extents, render_figure
+from rotsim.presets import PAPER_SITE
+from rotsim.render import FigureStyle, plot_extents, render_figure
 from rotsim.scene import Scene, parse_scene, table2
 from rotsim.targets import scene_scatterers
 
@@ -59,6 +59,11 @@ PAPER = {
     },
 }
 PAPER_ANGLE_BINS = {"<3": 29, "3-6": 29, "6-10": 45, ">10": 17}
+# "For the 18 targets with zero angle, the method has an angle error of >8 deg for 17 targets"
+ZERO_OFF_DEG = 8.0
+PAPER_ZERO_OFF = {"count": 17, "of": 18}
+# the sweep's edges, where the paper sees the angle spread high (Figures 10 and 11)
+EDGE_DEG = 10.0
 TEXT_CAR = {"name": "Car (text)", "kind": "car", "range_m": 19, "angle_deg": 0}
 GATE_M, GATE_DEG = 3.0, 20.0
 # the detection bound's threshold: the fit keeps a target whose chi-square drop is 25 (5 SD)
@@ -94,8 +99,8 @@ STAT_COLUMNS = ["PC", "Bias", "SD", "LOA_upper", "LOA_lower", "AL", "BAR"]
 def case_scene(
     case: str, *, text_car: bool = False, frames: int | None = None, site: str | None = None
 ) -> Scene:
-    """Table 2's case as a scene; ``site``: a named site or site file (default: the default
-    site, :data:`rotsim.presets.DEFAULT_SITE`)."""
+    """Table 2's case as a scene; ``site``: a named site or site file (default: the paper's
+    site, :data:`rotsim.presets.PAPER_SITE`)."""
     from rotsim.site import load_site
 
     cases = table2()
@@ -105,7 +110,7 @@ def case_scene(
     data: dict = {"target": targets}
     if frames is not None:
         data["radar"] = {"frames": frames}
-    return parse_scene(data, source=f"table2:{case}", site=load_site(site or DEFAULT_SITE))
+    return parse_scene(data, source=f"table2:{case}", site=load_site(site or PAPER_SITE))
 
 
 def simulate_case(
@@ -138,13 +143,15 @@ def estimate(
     background=None,
     glint: Spread | None | str = DEFAULT,
     leakage: str = DEFAULT,
+    style: FigureStyle | None = None,
 ) -> pd.DataFrame:
     """Detections of one map by ``method`` (:func:`estimators.detect`), in the method's own
     table: the paper's method on renders of every receiver (``source`` ``figure``) or any
     method on the numeric map. ``background``: the map of the site without targets (the
     methods that take one); ``key``: the estimators' random key (the posterior's chains);
     ``glint`` and ``leakage``: the fits' options, :data:`~estimators.files.DEFAULT` for the
-    method's own."""
+    method's own; ``style``: how the figures are drawn (the site's, :class:`FigureStyle`; default
+    MATLAB's default figure)."""
     from estimators import detect, registry
     from estimators.interface import method_table
 
@@ -165,10 +172,13 @@ def estimate(
         det = detect(ds, method, **options)
         return method_table(det)
     range_extent, angle_extent = plot_extents(ds)
+    style = FigureStyle() if style is None else style
     paths = []
     for rx in range(ds.sizes["rx"]):
         p = workdir / f"rx{rx + 1}.png"
-        render_figure(ds, p, rx=rx, title=f"receiver {rx + 1}")
+        render_figure(
+            ds, p, rx=rx, title=f"receiver {rx + 1}", figsize=style.figsize_in, dpi=style.dpi
+        )
         paths.append(p)
     det = detect(
         [str(p) for p in paths], method, range_extent=range_extent, angle_extent=angle_extent
@@ -220,6 +230,7 @@ def score_case(
             background=empty,
             glint=glint,
             leakage=leakage,
+            style=None if scene.site is None else scene.site.render,
         )
     t = truth(scene)
     bodies = list(scene.targets)
@@ -310,6 +321,7 @@ def run(
     leakage: str = DEFAULT,
     match: str = "measurable",
     site: str | None = None,
+    seeds: int = 1,
 ) -> dict:
     """Simulate, estimate and score; write the CSVs and figures; return the summary.
 
@@ -333,14 +345,19 @@ def run(
         with Table 2's (``nominal``, the paper's ground truth); both tables are scored on the
         pairs.
     site : str, optional
-        A named site or site file (default: :data:`rotsim.presets.DEFAULT_SITE`).
+        A named site or site file (default: :data:`rotsim.presets.PAPER_SITE`, the paper's).
+    seeds : int
+        Run seeds ``seed .. seed + seeds - 1`` (one pool of workers for all): with more than
+        one, each seed's files go to ``out/seed<S>/`` and ``out`` holds their summary
+        (:func:`seeds_summary`: ``seeds.json``, ``table3_seeds.csv``) and Figures 10-12 of
+        every seed's estimates.
     cases, seed, text_car, frames, progress, workers, background
         See the module docstring.
 
     Returns
     -------
     dict
-        The summary (also written to ``summary.json``).
+        The summary (also written to ``summary.json``); with several seeds, their summary.
     """
     from estimators import registry
 
@@ -373,13 +390,15 @@ def run(
             raise ValueError(f"unknown Table 2 case {c!r}: expected one of {', '.join(all_cases)}")
     if workers < 1:
         raise ValueError(f"workers is {workers}, expected an integer >= 1")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds is {seeds!r}, expected an integer >= 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
         (
             case,
             all_cases.index(case),
-            seed,
+            s,
             method,
             source,
             text_car,
@@ -390,6 +409,7 @@ def run(
             match,
             site,
         )
+        for s in range(seed, seed + seeds)
         for case in chosen
     ]
     rows, per_case, detections = [], [], []
@@ -421,28 +441,55 @@ def run(
                 f.add_done_callback(lambda _: bar.update())
             results = [f.result() for f in futures]
     bar.close()
-    for case_rows, case_summary, case_detections in results:
-        rows.extend(case_rows)
-        per_case.append(case_summary)
-        detections.append(case_detections)
-    return write_outputs(
-        out,
-        pd.DataFrame(rows),
-        pd.DataFrame(per_case),
-        pd.concat(detections, ignore_index=True),
-        method=method,
-        source=source,
-        seed=seed,
-        text_car=text_car,
-        background=background,
-        glint=[glint.lateral_m, glint.depth_m] if isinstance(glint, Spread) else None,
-        leakage=None if leakage == DEFAULT else leakage,
-        match=match,
-        site=site or DEFAULT_SITE,
+    summaries, frames_of_seeds = [], []
+    for k, s in enumerate(range(seed, seed + seeds)):
+        rows, per_case, detections = [], [], []
+        part = results[k * len(chosen) : (k + 1) * len(chosen)]
+        for case_rows, case_summary, case_detections in part:
+            rows.extend(case_rows)
+            per_case.append(case_summary)
+            detections.append(case_detections)
+        df = pd.DataFrame(rows)
+        frames_of_seeds.append(df.assign(seed=s))
+        summaries.append(
+            write_outputs(
+                out if seeds == 1 else out / f"seed{s}",
+                df,
+                pd.DataFrame(per_case),
+                pd.concat(detections, ignore_index=True),
+                quiet=seeds > 1,
+                method=method,
+                source=source,
+                seed=s,
+                text_car=text_car,
+                background=background,
+                glint=[glint.lateral_m, glint.depth_m] if isinstance(glint, Spread) else None,
+                leakage=None if leakage == DEFAULT else leakage,
+                match=match,
+                site=site or PAPER_SITE,
+            )
+        )
+    if seeds == 1:
+        return summaries[0]
+    agg = seeds_summary(summaries)
+    write_text(out / "seeds.json", json.dumps(agg, indent=2, default=float) + "\n")
+    flat = pd.DataFrame(
+        [
+            {"Measurement": name, "stat": c, **agg["table3"][name][c]}
+            for name in ("Range", "Angle")
+            for c in STAT_COLUMNS
+        ]
     )
+    with atomic_path(out / "table3_seeds.csv") as tmp:
+        flat.to_csv(tmp, index=False, float_format="%.4f")
+    figures(out, pd.concat(frames_of_seeds, ignore_index=True))
+    print(seeds_report(agg))
+    return agg
 
 
-def _stats(df: pd.DataFrame, truth_prefix: str) -> pd.DataFrame:
+def stats_table(df: pd.DataFrame, truth_prefix: str) -> pd.DataFrame:
+    """Table 3's rows (Range, Angle) of the matched targets of ``df`` against the truth whose
+    columns begin with ``truth_prefix`` (``true_``: Table 2's, ``true_measurable_``)."""
     m = df[df["matched"]]
     out = {}
     for name, col in (("Range", "range_m"), ("Angle", "angle_deg")):
@@ -456,14 +503,21 @@ def _stats(df: pd.DataFrame, truth_prefix: str) -> pd.DataFrame:
 
 
 def write_outputs(
-    out: Path, df: pd.DataFrame, cases: pd.DataFrame, detections: pd.DataFrame, **info
+    out: Path,
+    df: pd.DataFrame,
+    cases: pd.DataFrame,
+    detections: pd.DataFrame,
+    *,
+    quiet: bool = False,
+    **info,
 ) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "targets.csv") as tmp:
         df.to_csv(tmp, index=False)
     with atomic_path(out / "detections.csv") as tmp:
         detections.to_csv(tmp, index=False)
-    t3 = _stats(df, "true_")
-    t3m = _stats(df, "true_measurable_")
+    t3 = stats_table(df, "true_")
+    t3m = stats_table(df, "true_measurable_")
     for name, table in (("table3.csv", t3), ("table3_measurable.csv", t3m)):
         with atomic_path(out / name) as tmp:
             table.to_csv(tmp, index_label="Measurement", float_format="%.4f")
@@ -477,6 +531,7 @@ def write_outputs(
         bins.to_csv(tmp, index_label="abs_angle_error_deg")
     with atomic_path(out / "cases.csv") as tmp:
         cases.to_csv(tmp, index=False)
+    off = np.abs(err[zero]) > ZERO_OFF_DEG
     kinds = by_kind(df)
     with atomic_path(out / "table3_by_kind.csv") as tmp:
         kinds.to_csv(tmp, index=False, float_format="%.4f")
@@ -499,6 +554,9 @@ def write_outputs(
         "paper": PAPER,
         "angle_error_bins": bins.to_dict(),
         "paper_angle_error_bins": PAPER_ANGLE_BINS,
+        "zero_angle_off": {"over_deg": ZERO_OFF_DEG, "count": int(off.sum()), "of": len(off)},
+        "paper_zero_angle_off": PAPER_ZERO_OFF,
+        "spread": spread(pd.DataFrame(m)),
     }
     cover = interval_coverage(df)
     if cover is not None:
@@ -511,8 +569,125 @@ def write_outputs(
         summary["chain_flags"] = chains
     write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     figures(out, df)
-    print(report(summary, t3, t3m))
+    if not quiet:
+        print(report(summary, t3, t3m))
     return summary
+
+
+def spread(matched: pd.DataFrame) -> dict:
+    """What the paper says of Figures 10 and 11, as numbers: the spread (SD, N - 1) of the
+    range errors, and of the angle errors of targets within :data:`EDGE_DEG` of the sweep's
+    edges (0 and 180 deg) against those between (the paper: "the spread is high at the
+    edges")."""
+    true_a = np.asarray(matched["true_angle_deg"], dtype=float)
+    e_a = np.asarray(matched["est_angle_deg"], dtype=float) - true_a
+    e_r = np.asarray(matched["est_range_m"], dtype=float) - np.asarray(
+        matched["true_range_m"], dtype=float
+    )
+    edge = (true_a <= EDGE_DEG) | (true_a >= 180.0 - EDGE_DEG)
+
+    def sd(x: np.ndarray) -> float:
+        return float(np.std(x, ddof=1)) if len(x) > 1 else float("nan")
+
+    return {
+        "range_sd_m": sd(e_r),
+        "angle_sd_edges_deg": sd(e_a[edge]),
+        "angle_sd_between_deg": sd(e_a[~edge]),
+        "edges": int(edge.sum()),
+        "between": int((~edge).sum()),
+    }
+
+
+def seeds_summary(summaries: Sequence[dict]) -> dict:
+    """Table 3 over several seeds: each statistic's mean, SD (N - 1), min and max beside the
+    paper's, and whether the paper's lies within the seeds' spread (mean +- 2 SD); the share
+    matched, the angle-error bins, the zero-angle targets off by more than 8 deg and the
+    figures' spreads, the same way."""
+
+    def agg(values: Sequence[float], paper: float | None = None) -> dict:
+        v = np.asarray(values, dtype=float)
+        sd = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+        row = {"mean": float(np.mean(v)), "sd": sd, "min": float(v.min()), "max": float(v.max())}
+        if paper is not None:
+            row["paper"] = paper
+            row["within"] = bool(abs(paper - row["mean"]) <= 2 * sd)
+        return row
+
+    table = {
+        name: {
+            c: agg([s["table3"][name][c] for s in summaries], PAPER[name][c]) for c in STAT_COLUMNS
+        }
+        for name in ("Range", "Angle")
+    }
+    n_paper = sum(PAPER_ANGLE_BINS.values())
+    bins = {
+        k: agg([s["angle_error_bins"]["all"][k] / s["matched"] for s in summaries], v / n_paper)
+        for k, v in PAPER_ANGLE_BINS.items()
+    }
+    zero = PAPER_ZERO_OFF["count"] / PAPER_ZERO_OFF["of"]
+    return {
+        "seeds": [s["seed"] for s in summaries],
+        "targets": summaries[0]["targets"],
+        "matched": agg([s["matched"] for s in summaries]),
+        "false_alarms": agg([s["false_alarms"] for s in summaries]),
+        "table3": table,
+        "angle_error_shares": bins,
+        "zero_angle_off_share": agg(
+            [s["zero_angle_off"]["count"] / max(s["zero_angle_off"]["of"], 1) for s in summaries],
+            zero,
+        ),
+        "spread": {
+            k: agg([s["spread"][k] for s in summaries])
+            for k in ("range_sd_m", "angle_sd_edges_deg", "angle_sd_between_deg")
+        },
+        "per_seed": list(summaries),
+    }
+
+
+def seeds_report(agg: dict) -> str:
+    """The seeds' Table 3 as text: mean +- SD beside the paper's, '*' where the paper's lies
+    outside the seeds' spread."""
+    s0 = agg["per_seed"][0]
+    n = len(agg["seeds"])
+    m = agg["matched"]
+    lines = [
+        f"Table 3, {s0['method']} on {s0['source']}s, site {s0['site']}, {n} seeds "
+        f"({', '.join(map(str, agg['seeds']))}): mean +- SD over the seeds; "
+        "* the paper's value lies outside mean +- 2 SD",
+        f"matched {m['mean']:.1f} +- {m['sd']:.1f} of {agg['targets']} "
+        f"(min {m['min']:.0f}, max {m['max']:.0f}); false alarms "
+        f"{agg['false_alarms']['mean']:.1f} +- {agg['false_alarms']['sd']:.1f}",
+        f"{'':6s} {'stat':10s} {'rotsim':>18s} {'paper':>10s}",
+    ]
+    for name in ("Range", "Angle"):
+        for c in STAT_COLUMNS:
+            r = agg["table3"][name][c]
+            flag = " " if r["within"] else "*"
+            lines.append(
+                f"{name if c == 'PC' else '':6s} {c:10s} {r['mean']:9.4f} +- {r['sd']:6.4f} "
+                f"{r['paper']:10.4f} {flag}"
+            )
+    shares = agg["angle_error_shares"]
+    lines.append(
+        "angle errors <3 / 3-6 / 6-10 / >10 deg, share of matched: rotsim "
+        + " / ".join(f"{shares[k]['mean']:.2f}+-{shares[k]['sd']:.2f}" for k in PAPER_ANGLE_BINS)
+        + "; paper "
+        + " / ".join(f"{shares[k]['paper']:.2f}" for k in PAPER_ANGLE_BINS)
+        + " (29 / 29 / 45 / 17 of 120)"
+    )
+    z = agg["zero_angle_off_share"]
+    lines.append(
+        f"zero-angle targets off by more than {ZERO_OFF_DEG:g} deg: rotsim {z['mean']:.2f} +- "
+        f"{z['sd']:.2f} of them; paper {z['paper']:.2f} (17 of 18)"
+    )
+    sp = agg["spread"]
+    lines.append(
+        "Figures 10-11 (the paper: the range spread is almost negligible, the angle spread high "
+        f"at 0 and 180 deg): range error SD {sp['range_sd_m']['mean']:.3f} m; angle error SD "
+        f"{sp['angle_sd_edges_deg']['mean']:.2f} deg within {EDGE_DEG:g} deg of the edges, "
+        f"{sp['angle_sd_between_deg']['mean']:.2f} deg between"
+    )
+    return "\n".join(lines)
 
 
 def by_kind(df: pd.DataFrame) -> pd.DataFrame:
@@ -642,6 +817,19 @@ def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
         + " / ".join(str(b["all"][k]) for k in PAPER_ANGLE_BINS)
         + "; paper "
         + " / ".join(str(v) for v in PAPER_ANGLE_BINS.values())
+    )
+    z = summary["zero_angle_off"]
+    lines.append(
+        f"zero-angle targets off by more than {z['over_deg']:g} deg: rotsim {z['count']} of "
+        f"{z['of']}; paper {PAPER_ZERO_OFF['count']} of {PAPER_ZERO_OFF['of']}"
+    )
+    sp = summary["spread"]
+    lines.append(
+        f"Figures 10-11: range error SD {sp['range_sd_m']:.3f} m; angle error SD "
+        f"{sp['angle_sd_edges_deg']:.2f} deg within {EDGE_DEG:g} deg of 0 and 180 "
+        f"({sp['edges']} targets), {sp['angle_sd_between_deg']:.2f} deg between "
+        f"({sp['between']}); the paper: range spread almost negligible, angle spread high at "
+        "the edges"
     )
     for k in summary.get("by_kind", []):
         line = (

@@ -160,6 +160,10 @@ def _slug(summary: dict, cases: Sequence[str] | None) -> str:
 def _options(summary: dict) -> str:
     glint = summary.get("glint")
     opts = [f"match {summary.get('match', 'nominal')}"]
+    if summary.get("site"):
+        opts.append(f"site {summary['site']}")
+    if summary.get("seeds", 1) > 1:
+        opts.append(f"{summary['seeds']} seeds (this row: seed {summary['seed']})")
     if summary["method"] in MODEL_METHODS:
         opts.append(
             "glint " + ("none" if glint is None else " x ".join(f"{v:g}" for v in glint) + " m")
@@ -200,7 +204,74 @@ def _duration(seconds: float) -> str:
     return f"{m} min {s:02d} s" if m else f"{s} s"
 
 
-def table3_page(out_dir: str | os.PathLike[str], info: dict, *, figures: str = "") -> str:
+def seeds_section(seeds: dict) -> list[str]:
+    """The lines of a ``--seeds N`` run's section: Table 3's statistics, the angle-error
+    shares, the zero-angle targets and the figures' spreads over the seeds, beside the
+    paper's (``*``: the paper's value lies outside mean +- 2 SD)."""
+    n = len(seeds["seeds"])
+    m = seeds["matched"]
+    rows = []
+    for name in ("Range", "Angle"):
+        for stat, r in seeds["table3"][name].items():
+            rows.append(
+                {
+                    "statistic": f"{name} {stat}",
+                    "mean": r["mean"],
+                    "SD": r["sd"],
+                    "min": r["min"],
+                    "max": r["max"],
+                    "paper": r["paper"],
+                    "within": "" if r["within"] else "*",
+                }
+            )
+    for k, r in seeds["angle_error_shares"].items():
+        rows.append(
+            {
+                "statistic": f"angle error {k} deg (share)",
+                "mean": r["mean"],
+                "SD": r["sd"],
+                "min": r["min"],
+                "max": r["max"],
+                "paper": r["paper"],
+                "within": "" if r["within"] else "*",
+            }
+        )
+    z = seeds["zero_angle_off_share"]
+    rows.append(
+        {
+            "statistic": "zero-angle targets > 8 deg off (share)",
+            "mean": z["mean"],
+            "SD": z["sd"],
+            "min": z["min"],
+            "max": z["max"],
+            "paper": z["paper"],
+            "within": "" if z["within"] else "*",
+        }
+    )
+    table = pd.DataFrame(rows).set_index("statistic")
+    sp = seeds["spread"]
+    return [
+        f"## {n} seeds ({', '.join(map(str, seeds['seeds']))})",
+        "",
+        f"Matched {m['mean']:.1f} +- {m['sd']:.1f} of {seeds['targets']} (min {m['min']:.0f}, "
+        f"max {m['max']:.0f}); false alarms {seeds['false_alarms']['mean']:.1f} +- "
+        f"{seeds['false_alarms']['sd']:.1f}. `*`: the paper's value lies outside the seeds' "
+        "mean +- 2 SD.",
+        "",
+        _markdown(table),
+        "",
+        "Figures 10-11, as the paper describes them (the range spread almost negligible, the "
+        f"angle spread high at 0 and 180 deg): range error SD {sp['range_sd_m']['mean']:.3f} m; "
+        f"angle error SD {sp['angle_sd_edges_deg']['mean']:.2f} deg within 10 deg of the edges "
+        f"against {sp['angle_sd_between_deg']['mean']:.2f} deg between (means over the seeds). "
+        "The figures below hold every seed's estimates.",
+        "",
+    ]
+
+
+def table3_page(
+    out_dir: str | os.PathLike[str], info: dict, *, figures: str = "", seeds: dict | None = None
+) -> str:
     """The Markdown page of a ``rotsim table3`` output folder.
 
     Parameters
@@ -211,6 +282,9 @@ def table3_page(out_dir: str | os.PathLike[str], info: dict, *, figures: str = "
         :func:`run_info` of the run.
     figures : str
         The figures' folder relative to the page (empty: no figures).
+    seeds : dict, optional
+        The seeds' summary of a ``--seeds N`` run (``seeds.json``): a section of each
+        statistic's mean and spread beside the paper's.
 
     Returns
     -------
@@ -219,6 +293,8 @@ def table3_page(out_dir: str | os.PathLike[str], info: dict, *, figures: str = "
     """
     out = Path(out_dir)
     summary = json.loads((out / "summary.json").read_text())
+    if seeds:
+        summary["seeds"] = len(seeds["seeds"])
     paper = pd.DataFrame(summary["paper"]).T
     t3 = pd.read_csv(out / "table3.csv", index_col="Measurement")
     t3m = pd.read_csv(out / "table3_measurable.csv", index_col="Measurement")
@@ -258,7 +334,9 @@ def table3_page(out_dir: str | os.PathLike[str], info: dict, *, figures: str = "
             f"{bound['expected']:.1f} of {bound['of']} expected detectable, "
             f"{bound['mean_above']} above it at their mean RCS."
         )
-    lines += ["", "## Statistics", "", _markdown(stats), ""]
+    if seeds:
+        lines += ["", *seeds_section(seeds)]
+    lines += ["", f"## Statistics (seed {summary['seed']})", "", _markdown(stats), ""]
     lines += ["## Angle errors (deg)", "", _markdown(bins), ""]
     lines += ["## By kind (against the measurable truth)", "", _markdown(kinds), ""]
     cover = summary.get("interval_coverage_90")
@@ -317,11 +395,17 @@ def write_table3_report(
         The page written.
     """
     out, rep = Path(out_dir), Path(report_dir)
-    if not (out / "summary.json").is_file():
+    seeds = None
+    if (out / "seeds.json").is_file():  # --seeds N: the first seed's page, and the seeds' table
+        seeds = json.loads((out / "seeds.json").read_text())
+    source = out / f"seed{seeds['seeds'][0]}" if seeds else out
+    if not (source / "summary.json").is_file():
         raise FileNotFoundError(f"{out} holds no summary.json: not a rotsim table3 output folder")
     rep.mkdir(parents=True, exist_ok=True)
     info = {**(info or run_info(command, wall_s, ignore=[rep])), "wall_s": round(float(wall_s), 1)}
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((source / "summary.json").read_text())
+    if seeds:
+        summary["seeds"] = len(seeds["seeds"])
     slug = _slug(summary, cases)
     fig_dir = rep / slug
     fig_dir.mkdir(exist_ok=True)
@@ -329,7 +413,7 @@ def write_table3_report(
         if (out / f).is_file():
             with atomic_path(fig_dir / f) as tmp:
                 shutil.copyfile(out / f, tmp)
-    page = write_text(rep / f"{slug}.md", table3_page(out, info, figures=slug))
+    page = write_text(rep / f"{slug}.md", table3_page(source, info, figures=slug, seeds=seeds))
     row = _row(summary, info, slug)
     write_text(rep / f"{slug}.json", json.dumps({"row": row, "run": info}, indent=2) + "\n")
     write_index(rep)

@@ -1,8 +1,9 @@
 """Table 3 from synthetic data: all 29 cases of Table 2, estimated and scored as the paper did.
 
     rotsim table3 --out DIR [--method M] [--input figure|map] [--cases a b ...] [--seed S]
-                  [--text-car] [--frames N] [--background] [--glint LATERAL DEPTH | --no-glint]
-                  [--leakage coherent|power] [--match measurable|nominal]
+                  [--seeds N] [--site NAME|FILE] [--text-car] [--frames N] [--background]
+                  [--glint LATERAL DEPTH | --no-glint] [--leakage coherent|power]
+                  [--match measurable|nominal]
 
 The methods ``M`` are :mod:`estimators.registry`'s, run through :func:`estimators.detect`.
 

@@ -160,3 +160,29 @@ def test_table3_report_flag_writes_the_page_of_the_command_as_typed(tmp_path, mo
     page = tmp_path / "results" / "table3-fit-map-cases-e.md"
     assert f"results page: {page}" in capsys.readouterr().out
     assert "- command: `rotsim table3 --method fit --cases e --out " in page.read_text()
+
+
+def test_a_seeds_run_s_page_is_its_first_seed_s_with_the_seeds_table(tmp_path, capsys):
+    """``rotsim table3 --seeds N`` writes seed<S>/ folders and seeds.json: the page holds the
+    first seed's tables and the seeds' mean and spread of each statistic beside the paper's."""
+    from experiments.table3 import seeds_summary
+
+    run = tmp_path / "run"
+    for s in (0, 1):
+        _table3_folder(run / f"seed{s}", seed=s)
+    summaries = [json.loads((run / f"seed{s}" / "summary.json").read_text()) for s in (0, 1)]
+    agg = seeds_summary(summaries)
+    (run / "seeds.json").write_text(json.dumps(agg))
+    capsys.readouterr()
+    page = report.write_table3_report(run, tmp_path / "results", command=["rotsim"], wall_s=1.0)
+    text = page.read_text()
+    assert page.name == "table3-fit-map.md"
+    assert "## 2 seeds (0, 1)" in text and "## Statistics (seed 0)" in text
+    row = next(line for line in text.splitlines() if line.startswith("| Range Bias"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[1]) == pytest.approx(agg["table3"]["Range"]["Bias"]["mean"], rel=1e-3)
+    assert float(cells[5]) == pytest.approx(-0.4143)  # the paper's
+    assert "2 seeds (this row: seed 0)" in text
+    with pytest.raises(FileNotFoundError, match="holds no summary.json"):
+        (run / "seed0" / "summary.json").unlink()
+        report.write_table3_report(run, tmp_path / "results", command=["rotsim"], wall_s=1.0)

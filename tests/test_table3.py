@@ -11,6 +11,7 @@ from experiments.cli import main
 from experiments.table3 import (
     GATE_DEG,
     GATE_M,
+    PAPER,
     PAPER_ANGLE_BINS,
     STAT_COLUMNS,
     by_kind,
@@ -18,6 +19,9 @@ from experiments.table3 import (
     chain_flags,
     fit_flags,
     run,
+    seeds_report,
+    seeds_summary,
+    spread,
     truth_positions,
 )
 from rotsim.glint import Spread
@@ -301,3 +305,69 @@ def test_leakage_is_checked_and_refused_for_methods_without_a_model(tmp_path):
     with pytest.raises(ValueError, match="leakage is 'amplitude', expected one of"):
         run(tmp_path / "out", method="fit", source="map", leakage="amplitude", progress=False)
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+def _summary(seed: int, range_bias: float, matched: int, zero_off: int) -> dict:
+    """A seed's summary as write_outputs makes it, with chosen numbers."""
+    table = {name: {c: float(PAPER[name][c]) for c in STAT_COLUMNS} for name in ("Range", "Angle")}
+    table["Range"]["Bias"] = range_bias
+    bins = {"<3": matched // 4, "3-6": matched // 4, "6-10": matched // 4}
+    bins[">10"] = matched - sum(bins.values())
+    return {
+        "method": "morph",
+        "source": "figure",
+        "site": "paper",
+        "seed": seed,
+        "targets": 113,
+        "matched": matched,
+        "false_alarms": seed,
+        "table3": table,
+        "angle_error_bins": {"all": bins},
+        "zero_angle_off": {"over_deg": 8.0, "count": zero_off, "of": 18},
+        "spread": {"range_sd_m": 0.2, "angle_sd_edges_deg": 9.0, "angle_sd_between_deg": 4.0},
+    }
+
+
+def test_seeds_summary_gives_each_statistic_s_mean_and_spread_beside_the_paper_s():
+    biases = [-0.30, -0.35, -0.40, -0.45, -0.50]
+    summaries = [_summary(s, b, 100 + s, 10 + s) for s, b in enumerate(biases)]
+    agg = seeds_summary(summaries)
+    r = agg["table3"]["Range"]["Bias"]
+    assert r["mean"] == pytest.approx(np.mean(biases))
+    assert r["sd"] == pytest.approx(np.std(biases, ddof=1))
+    assert (r["min"], r["max"], r["paper"]) == (-0.50, -0.30, PAPER["Range"]["Bias"])
+    assert r["within"]  # -0.4143 lies within -0.40 +- 2 x 0.079
+    # a statistic equal on every seed and to the paper's is within; one off it is not
+    assert agg["table3"]["Angle"]["SD"]["within"]
+    off = seeds_summary([_summary(s, -1.0, 100, 10) for s in range(3)])
+    assert not off["table3"]["Range"]["Bias"]["within"]
+    assert agg["matched"]["mean"] == pytest.approx(102.0)
+    assert agg["zero_angle_off_share"]["mean"] == pytest.approx(12 / 18)
+    assert agg["zero_angle_off_share"]["paper"] == pytest.approx(17 / 18)
+    shares = agg["angle_error_shares"]
+    assert shares["<3"]["paper"] == pytest.approx(29 / 120)
+    assert sum(shares[k]["mean"] for k in PAPER_ANGLE_BINS) == pytest.approx(1.0)
+    assert agg["seeds"] == [0, 1, 2, 3, 4] and len(agg["per_seed"]) == 5
+    text = seeds_report(agg)
+    assert "5 seeds" in text and "-0.4000 +- 0.0791" in text and "17 of 18" in text
+
+
+def test_spread_splits_the_angle_errors_at_the_sweep_s_edges():
+    m = pd.DataFrame(
+        {
+            "true_angle_deg": [0.0, 180.0, 90.0, 60.0, 5.0],
+            "est_angle_deg": [10.0, 170.0, 91.0, 59.0, 9.0],
+            "true_range_m": [5.0, 9.0, 11.0, 13.0, 7.0],
+            "est_range_m": [4.8, 8.6, 10.6, 12.8, 6.6],
+        }
+    )
+    s = spread(m)
+    assert (s["edges"], s["between"]) == (3, 2)
+    assert s["angle_sd_edges_deg"] == pytest.approx(np.std([10.0, -10.0, 4.0], ddof=1))
+    assert s["angle_sd_between_deg"] == pytest.approx(np.std([1.0, -1.0], ddof=1))
+    assert s["range_sd_m"] == pytest.approx(np.std([-0.2, -0.4, -0.4, -0.2, -0.4], ddof=1))
+
+
+def test_bad_seed_count(tmp_path):
+    with pytest.raises(ValueError, match="seeds is 0, expected an integer >= 1"):
+        run(tmp_path, cases=["aa"], seeds=0, progress=False)

@@ -9,7 +9,9 @@ does (:func:`experiments.table3.score_case`, the same keys: a value's table is t
 ``rotsim table3 --site`` gives for that site). Written: ``DIR/sweep.json`` (per value: the
 share of targets matched, false alarms, Table 3 and the angle-error bins), ``DIR/sweep.csv``
 and ``DIR/sweep.png`` (the share matched, the range bias and SD, the angle bias and SD against
-the value, the paper's as lines). :doc:`/sites` reads it for the paper's site: the value a
+the value, the paper's as lines); ``sweep.json`` records each run (commit, date, machine,
+command). A folder that holds a sweep of the same key, site, seed and cases grows by the new
+values. :doc:`/sites` reads it for the paper's site: the value a
 statistic of the paper sets (the share detected sets ``excess_db``), and the mechanism behind
 a statistic the site predicts wrong (``start_offset_deg`` for the angle bias,
 ``person_depth_m`` for the range bias).
@@ -71,6 +73,8 @@ def run(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    kept, runs = _earlier(out / "sweep.json", key=key, site=site, seed=seed, cases=chosen)
+    values = [v for v in values if float(v) not in {r[key] for r in kept}]
     start = time.perf_counter()
     info = run_info(["python", "-m", "experiments.paper_site", *sys.argv[1:]], 0.0, ignore=[out])
     with tempfile.TemporaryDirectory() as tmp:
@@ -82,7 +86,7 @@ def run(
         ]
         sites = [f for f in files for _ in chosen]
         results = _map(jobs, sites, workers)
-    rows = []
+    rows = list(kept)
     for i, v in enumerate(values):
         part = results[i * len(chosen) : (i + 1) * len(chosen)]
         df = pd.DataFrame([r for case_rows, _, _ in part for r in case_rows])
@@ -103,15 +107,37 @@ def run(
             **{f"angle_bin_{k}": n for k, n in metrics.angle_error_bins(err).items()},
         }
         rows.append(row)
+    rows.sort(key=lambda r: r[key])
     table = pd.DataFrame(rows)
     with atomic_path(out / "sweep.csv") as tmp:
         table.to_csv(tmp, index=False, float_format="%.4f")
     info["wall_s"] = round(time.perf_counter() - start, 1)
-    doc = {"key": key, "site": site, "seed": seed, "cases": chosen, "rows": rows, "run": info}
+    info["values"] = [float(v) for v in values]
+    doc = {"key": key, "site": site, "seed": seed, "cases": chosen, "rows": rows}
+    doc["runs"] = [*runs, info]
     write_text(out / "sweep.json", json.dumps(doc, indent=2) + "\n")
     plot(table, key, out / "sweep.png")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     return table
+
+
+def _earlier(
+    path: Path, *, key: str, site: str, seed: int, cases: list[str]
+) -> tuple[list[dict], list[dict]]:
+    """The rows and runs of an earlier sweep in the same folder, if it swept the same key on
+    the same site, seed and cases (a sweep grows by new values); else none, and a folder
+    holding another sweep is an error rather than overwritten."""
+    if not path.is_file():
+        return [], []
+    doc = json.loads(path.read_text())
+    same = (doc.get("key"), doc.get("site"), doc.get("seed"), doc.get("cases"))
+    if same != (key, site, seed, cases):
+        raise ValueError(
+            f"{path} holds a sweep of {same[0]} on site {same[1]}, seed {same[2]}, cases "
+            f"{same[3]}: expected {key} on {site}, seed {seed}, cases {cases}; use another --out"
+        )
+    runs = doc.get("runs") or ([doc["run"]] if "run" in doc else [])
+    return list(doc["rows"]), list(runs)
 
 
 def _one(job: tuple, site: str):

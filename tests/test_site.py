@@ -298,15 +298,14 @@ def test_the_default_site_holds_the_frozen_fits_of_its_floor_and_beam():
 
 def test_the_paper_site_is_table1_with_the_group_figure_s_ground_and_one_set_value():
     """The paper's site departs from Table 1's in the values the group's own figure measured
-    (ground, range law, persons, render) and in one value set from a statistic of the paper
-    (the floor); each departure names its evidence."""
+    (ground, range law, persons, render); one value is set from a statistic of the paper (the
+    floor, which comes out at Table 1's own); each names its evidence."""
     paper, table1 = preset("paper"), preset("table1")
-    same = ("hpbw_az_deg", "hpbw_el_deg", "reference_range_m", "start_offset_deg")
+    same = ("excess_db", "hpbw_az_deg", "hpbw_el_deg", "reference_range_m", "start_offset_deg")
     for key in same:
         assert float(getattr(paper, key)) == float(getattr(table1, key)), key
     changed = [k for k in SITE_KEYS if float(getattr(paper, k)) != float(getattr(table1, k))]
     assert set(changed) == {
-        "excess_db",
         "range_exponent",
         "person_depth_m",
         "person_sway_m",

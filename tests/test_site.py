@@ -298,8 +298,8 @@ def test_the_default_site_holds_the_frozen_fits_of_its_floor_and_beam():
 
 def test_the_paper_site_is_table1_with_the_group_figure_s_ground_and_one_set_value():
     """The paper's site departs from Table 1's in the values the group's own figure measured
-    (ground, range law, persons, render); one value is set from a statistic of the paper (the
-    floor, which comes out at Table 1's own); each names its evidence."""
+    (ground, range law, sway, render); two are set from the paper's share detected (the floor,
+    which comes out at Table 1's own, and the persons' depth); each names its evidence."""
     paper, table1 = preset("paper"), preset("table1")
     same = ("excess_db", "hpbw_az_deg", "hpbw_el_deg", "reference_range_m", "start_offset_deg")
     for key in same:
@@ -311,8 +311,9 @@ def test_the_paper_site_is_table1_with_the_group_figure_s_ground_and_one_set_val
         "person_sway_m",
         "leakage_dbm",
     }
-    assert "share detected" in paper.source("excess_db")  # the one value set from the paper
-    for key in ("range_exponent", "person_depth_m", "person_sway_m", "leakage_dbm"):
+    for key in ("excess_db", "person_depth_m"):  # the two values set from the paper
+        assert "share detected" in paper.source(key), key
+    for key in ("range_exponent", "person_sway_m", "leakage_dbm"):
         assert "group's figure" in paper.source(key), key
     assert int(paper.clutter.bright) == 0 and not np.isfinite(float(paper.clutter.sigma0_db))
     assert (paper.render.width_px, paper.render.height_px) == (884, 525)

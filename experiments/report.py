@@ -210,44 +210,21 @@ def seeds_section(seeds: dict) -> list[str]:
     paper's (``*``: the paper's value lies outside mean +- 2 SD)."""
     n = len(seeds["seeds"])
     m = seeds["matched"]
-    rows = []
-    for name in ("Range", "Angle"):
-        for stat, r in seeds["table3"][name].items():
-            rows.append(
-                {
-                    "statistic": f"{name} {stat}",
-                    "mean": r["mean"],
-                    "SD": r["sd"],
-                    "min": r["min"],
-                    "max": r["max"],
-                    "paper": r["paper"],
-                    "within": "" if r["within"] else "*",
-                }
-            )
-    for k, r in seeds["angle_error_shares"].items():
-        rows.append(
-            {
-                "statistic": f"angle error {k} deg (share)",
-                "mean": r["mean"],
-                "SD": r["sd"],
-                "min": r["min"],
-                "max": r["max"],
-                "paper": r["paper"],
-                "within": "" if r["within"] else "*",
-            }
-        )
-    z = seeds["zero_angle_off_share"]
-    rows.append(
-        {
-            "statistic": "zero-angle targets > 8 deg off (share)",
-            "mean": z["mean"],
-            "SD": z["sd"],
-            "min": z["min"],
-            "max": z["max"],
-            "paper": z["paper"],
-            "within": "" if z["within"] else "*",
+
+    def row(label: str, r: dict) -> dict:
+        return {"statistic": label, "mean": r["mean"], "SD": r["sd"], "min": r["min"]} | {
+            "max": r["max"],
+            "paper": r["paper"],
+            "within": "" if r["within"] else "*",
         }
-    )
+
+    rows = [
+        row(f"{name} {stat}", r)
+        for name in ("Range", "Angle")
+        for stat, r in seeds["table3"][name].items()
+    ]
+    rows += [row(f"angle error {k} deg (share)", r) for k, r in seeds["angle_error_shares"].items()]
+    rows.append(row("zero-angle targets > 8 deg off (share)", seeds["zero_angle_off_share"]))
     table = pd.DataFrame(rows).set_index("statistic")
     sp = seeds["spread"]
     return [

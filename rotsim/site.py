@@ -12,6 +12,9 @@ Named sites (``rotsim/data/sites/<name>.toml``, :data:`rotsim.presets.SITE_NAMES
 - ``awr1843-figure`` (the default): the AWR1843 campaign's parking lot, fitted to its case a
   figure by ``rotsim calibrate``;
 - ``table1``: the paper's radar of Table 1 with its receiver noise alone and a cited ground;
+- ``paper``: the paper's campaign, the default of Table 2's cases: Table 1's radar on the
+  ground the group's own figure shows, drawn as that figure, its floor and persons' depth set
+  from the paper's share of targets detected;
 - ``receiver``: noise alone, for checks of physics.
 
 A scene file or sweep grid takes a ``[site]`` table (``preset`` names the site it starts from,

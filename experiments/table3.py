@@ -35,8 +35,9 @@ from rotsim.atomic import atomic_path, write_text
 from rotsim.glint import PERSON, Spread
 from rotsim.pipeline import truth
 from rotsim.presets import PAPER_SITE
-from rotsim.render import FigureStyle, plot_extents, render_figure
+from rotsim.render import plot_extents, render_figure
 from rotsim.scene import Scene, parse_scene, table2
+from rotsim.style import FigureStyle
 from rotsim.targets import scene_scatterers
 
 PAPER = {
@@ -819,19 +820,21 @@ def report(summary: dict, t3: pd.DataFrame, t3m: pd.DataFrame) -> str:
         + "; paper "
         + " / ".join(str(v) for v in PAPER_ANGLE_BINS.values())
     )
-    z = summary["zero_angle_off"]
-    lines.append(
-        f"zero-angle targets off by more than {z['over_deg']:g} deg: rotsim {z['count']} of "
-        f"{z['of']}; paper {PAPER_ZERO_OFF['count']} of {PAPER_ZERO_OFF['of']}"
-    )
-    sp = summary["spread"]
-    lines.append(
-        f"Figures 10-11: range error SD {sp['range_sd_m']:.3f} m; angle error SD "
-        f"{sp['angle_sd_edges_deg']:.2f} deg within {EDGE_DEG:g} deg of 0 and 180 "
-        f"({sp['edges']} targets), {sp['angle_sd_between_deg']:.2f} deg between "
-        f"({sp['between']}); the paper: range spread almost negligible, angle spread high at "
-        "the edges"
-    )
+    z = summary.get("zero_angle_off")
+    if z is not None:
+        lines.append(
+            f"zero-angle targets off by more than {z['over_deg']:g} deg: rotsim {z['count']} of "
+            f"{z['of']}; paper {PAPER_ZERO_OFF['count']} of {PAPER_ZERO_OFF['of']}"
+        )
+    sp = summary.get("spread")
+    if sp is not None:
+        lines.append(
+            f"Figures 10-11: range error SD {sp['range_sd_m']:.3f} m; angle error SD "
+            f"{sp['angle_sd_edges_deg']:.2f} deg within {EDGE_DEG:g} deg of 0 and 180 "
+            f"({sp['edges']} targets), {sp['angle_sd_between_deg']:.2f} deg between "
+            f"({sp['between']}); the paper: range spread almost negligible, angle spread high at "
+            "the edges"
+        )
     for k in summary.get("by_kind", []):
         line = (
             f"{k['kind']}: matched {k['matched']} of {k['targets']}, against the measurable truth "

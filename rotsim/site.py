@@ -38,8 +38,8 @@ from rotsim.beam import GaussianBeam
 from rotsim.config import ConfigError, as_scalar, concrete_value
 from rotsim.echoes import RangeLaw
 from rotsim.presets import DEFAULT_SITE, SITE_NAMES, site_document
-from rotsim.render import FigureStyle
 from rotsim.signal import Clutter, Leakage, Radar, ThermalNoise, no_clutter
+from rotsim.style import FigureStyle
 from rotsim.tomlio import comment_lines, read_toml, shortest_float, toml_value
 
 #: The numeric keys of a ``[site]`` table (besides ``name``, ``description``, ``preset`` and
@@ -55,7 +55,7 @@ SITE_KEYS = (
     "person_sway_m",
     "leakage_dbm",
 )
-#: The keys of a ``[site.render]`` table: :class:`rotsim.render.FigureStyle`'s.
+#: The keys of a ``[site.render]`` table: :class:`rotsim.style.FigureStyle`'s.
 RENDER_KEYS = tuple(f.name for f in dataclasses.fields(FigureStyle))
 #: The keys of a ``[site.clutter]`` table: ``enabled`` and :class:`rotsim.signal.Clutter`'s.
 CLUTTER_KEYS = ("enabled", *(f.name for f in dataclasses.fields(Clutter)))
@@ -119,7 +119,7 @@ class Site(eqx.Module):
         -inf: none).
     clutter : Clutter
         Ground clutter and bright static returns.
-    render : rotsim.render.FigureStyle (static)
+    render : rotsim.style.FigureStyle (static)
         How the site's maps are drawn as the authors' figures (size, colour map and limits):
         what the paper's method reads.
     description : str (static)
@@ -305,7 +305,7 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
 def render_from_table(table: Any, base: FigureStyle, *, where: str) -> FigureStyle:
     """The figure style of a ``[site.render]`` table over ``base``: ``width_px``,
     ``height_px`` and ``dpi`` (integers), ``colormap`` and ``clim`` (the rules
-    :data:`rotsim.render.COLORMAPS` and :data:`rotsim.render.CLIMS` name).
+    :data:`rotsim.style.COLORMAPS` and :data:`rotsim.style.CLIMS` name).
 
     Raises
     ------

@@ -551,7 +551,7 @@ def test_the_files_page_documents_every_key_and_its_examples_load(tmp_path):
     assert keys("leakage") == set(scenemod.LEAKAGE_KEYS)
     from rotsim.site import SITE_KEYS
 
-    tables = {"[site.clutter]", "[site.provenance]"}
+    tables = {"[site.clutter]", "[site.render]", "[site.provenance]"}
     assert keys("site") == {"preset", "name", "description", *SITE_KEYS, *tables}
     assert keys("target") == set(scenemod.TARGET_KEYS) | set(scenemod.MAP_TARGET_KEYS)
     assert keys("sweep") == set(sweep.SWEEP_KEYS)

@@ -94,4 +94,6 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(Callable|Iterable|Iterator|Mapping|Sequence|Any|Literal|Self|ndarray)"),
     (r"py:.*", r"(DataFrame|Dataset|DataArray|Module|Figure|Axes|Client)"),
     (r"py:.*", r"(int|float|str|bool|bytes|dict|list|tuple|set|None|object|type)"),
+    # a dataclass field's default in a summary line, named without its module
+    (r"py:class", r"FigureStyle"),
 ]

@@ -152,8 +152,8 @@ def estimate(
     method on the numeric map. ``background``: the map of the site without targets (the
     methods that take one); ``key``: the estimators' random key (the posterior's chains);
     ``glint`` and ``leakage``: the fits' options, :data:`~estimators.files.DEFAULT` for the
-    method's own; ``style``: how the figures are drawn (the site's, :class:`FigureStyle`; default
-    MATLAB's default figure)."""
+    method's own; ``style``: how the figures are drawn (the site's
+    :class:`rotsim.style.FigureStyle`; default MATLAB's default figure)."""
     from estimators import detect, registry
     from estimators.interface import method_table
 
@@ -578,7 +578,7 @@ def write_outputs(
 
 def spread(matched: pd.DataFrame) -> dict:
     """What the paper says of Figures 10 and 11, as numbers: the spread (SD, N - 1) of the
-    range errors, and of the angle errors of targets within :data:`EDGE_DEG` of the sweep's
+    range errors, and of the angle errors of targets within ``EDGE_DEG`` of the sweep's
     edges (0 and 180 deg) against those between (the paper: "the spread is high at the
     edges")."""
     true_a = np.asarray(matched["true_angle_deg"], dtype=float)

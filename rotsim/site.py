@@ -305,7 +305,7 @@ def clutter_from_table(table: Any, base: Clutter, *, where: str) -> Clutter:
 def render_from_table(table: Any, base: FigureStyle, *, where: str) -> FigureStyle:
     """The figure style of a ``[site.render]`` table over ``base``: ``width_px``,
     ``height_px`` and ``dpi`` (integers), ``colormap`` and ``clim`` (the rules
-    :data:`rotsim.style.COLORMAPS` and :data:`rotsim.style.CLIMS` name).
+    ``rotsim.style.COLORMAPS`` and ``rotsim.style.CLIMS`` name).
 
     Raises
     ------

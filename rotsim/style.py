@@ -1,6 +1,8 @@
-"""How a site's maps are drawn as the authors' figures: :class:`FigureStyle`, read by
-:mod:`rotsim.site` from a ``[site.render]`` table and used by :func:`rotsim.render.render_figure`'s
-callers. A module of its own, importing nothing of rotsim, so that sites and renders share it."""
+"""How a site's maps are drawn as the authors' figures.
+
+The figure style is read by :mod:`rotsim.site` from a ``[site.render]`` table and passed to
+:func:`rotsim.render.render_figure` by its callers. A module of its own, importing nothing of
+rotsim, so that sites and renders share it."""
 
 from __future__ import annotations
 
@@ -11,12 +13,12 @@ DPI = 96  # MATLAB's screen resolution
 
 @dataclasses.dataclass(frozen=True)
 class FigureStyle:
-    """How a site's maps are drawn as the authors' figures (:func:`render_figure`).
+    """How a site's maps are drawn as the authors' figures (:func:`rotsim.render.render_figure`).
 
     Attributes
     ----------
     width_px, height_px
-        The figure's size in pixels (the plot box is :data:`rotsim.render.BOX` of it).
+        The figure's size in pixels (the plot box is ``rotsim.render.BOX`` of it).
     dpi
         Its resolution (MATLAB's screen: 96).
     colormap
@@ -52,6 +54,6 @@ class FigureStyle:
         return (self.width_px / self.dpi, self.height_px / self.dpi)
 
 
-#: The colour maps and colour-limit rules a :class:`FigureStyle` takes.
+#: The colour maps and colour-limit rules a ``FigureStyle`` takes.
 COLORMAPS = ("parula",)
 CLIMS = ("data",)
